@@ -1,0 +1,100 @@
+"""``ifobench datasets``: convert sources into state-only LeRobot datasets, describe and verify them."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+NAME = "datasets"
+
+
+def register(groups: argparse._SubParsersAction) -> None:
+    parser = groups.add_parser(NAME, help="convert, describe and verify state-only datasets")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    convert = commands.add_parser("convert", help="convert a source into a state-only LeRobot v3.0 dataset")
+    sources = convert.add_subparsers(dest="source", required=True)
+    scripted = sources.add_parser("scripted", help="roll out Meta-World's scripted experts")
+    scripted.add_argument("--tasks", required=True, help="mt10, mt50 or a comma list such as reach-v3,push-v3")
+    scripted.add_argument("--episodes", type=int, required=True, help="episodes per task (goal = episode %% 50)")
+    scripted.add_argument("--seed", type=int, default=0, help="demo goal seed (never the evaluation seed)")
+    scripted.add_argument("--out", required=True, help="new or empty output directory")
+    scripted.add_argument("--keep-actions", action="store_true", help="also write the expert's actions (oracle track)")
+    scripted.add_argument("--keep-rewards", action="store_true", help="also write Meta-World's reward as next.reward")
+    scripted.add_argument("--action-noise", type=float, default=0.0, help="std of Gaussian noise on expert actions")
+    scripted.add_argument(
+        "--only-success", action=argparse.BooleanOptionalAction, default=True,
+        help="drop (and count) episodes in which the expert never succeeds",
+    )
+    scripted.add_argument("--workers", type=int, default=1, help="parallel rollout processes")
+    scripted.set_defaults(func=_convert_scripted)
+
+    info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
+    info.add_argument("dir")
+    info.add_argument("--json", action="store_true", help="print the summary as JSON")
+    info.set_defaults(func=_info)
+
+    verify = commands.add_parser("verify", help="check schema, counts, index continuity and every file's sha256")
+    verify.add_argument("dir")
+    verify.set_defaults(func=_verify)
+
+
+def _convert_scripted(args: argparse.Namespace) -> int:
+    from ifobench.converters.scripted import ScriptedRecipe, convert_scripted
+    from ifobench.data.atomic import check_output_dir
+    from pathlib import Path
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    recipe = ScriptedRecipe(
+        tasks=tuple(args.tasks.split(",")),
+        episodes=args.episodes,
+        seed=args.seed,
+        action_noise=args.action_noise,
+        keep_actions=args.keep_actions,
+        keep_rewards=args.keep_rewards,
+        only_success=args.only_success,
+    )
+    check_output_dir(Path(args.out))
+    out = convert_scripted(recipe, args.out, workers=args.workers)
+    _print_summary(out)
+    return 0
+
+
+def _print_summary(root, as_json: bool = False) -> None:
+    from ifobench.data.verify import summary
+
+    s = summary(root)
+    if as_json:
+        print(json.dumps(s, indent=2))
+        return
+    print(f"dataset   {s['path']}  (LeRobot {s['codebase_version']}, {s['fps']} fps)")
+    print(f"episodes  {s['episodes']}   frames {s['frames']}")
+    print(f"tasks     {', '.join(s['tasks'])}")
+    print("features  " + ", ".join(f"{k} {v['dtype']}{v['shape']}" for k, v in s["features"].items()))
+    source = s["source"] or {}
+    if source:
+        print(f"source    {source.get('kind')}")
+        for key in ("expert_success_rate", "dropped_failures"):
+            if source.get(key):
+                print(f"{key:<9} " + ", ".join(f"{t}: {v:.2f}" if isinstance(v, float) else f"{t}: {v}" for t, v in source[key].items()))
+
+
+def _info(args: argparse.Namespace) -> int:
+    _print_summary(args.dir, as_json=args.json)
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    import sys
+
+    from ifobench.data.verify import verify
+
+    problems = verify(args.dir)
+    for line in problems:
+        print(line, file=sys.stderr)
+    if problems:
+        print(f"ifobench: error: {args.dir}: {len(problems)} problem(s) found", file=sys.stderr)
+        return 1
+    print(f"{args.dir}: OK")
+    return 0

@@ -1,0 +1,49 @@
+"""Atomic writes: build in a temporary sibling, rename into place when complete."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from ifobench.data.errors import DatasetError
+
+
+def check_output_dir(out: Path) -> None:
+    """An output directory must be new or empty: nothing is ever overwritten."""
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise DatasetError(out, "output exists and is not empty; choose a new --out or remove it")
+
+
+def temporary_sibling(out: Path) -> Path:
+    """A fresh temporary directory next to ``out`` (same file system, so the final rename is atomic)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+
+
+def move_into_place(tmp: Path, out: Path) -> None:
+    """Rename a finished temporary directory onto ``out`` (which must be absent or empty)."""
+    if out.exists():
+        out.rmdir()
+    os.replace(tmp, out)
+
+
+def discard(tmp: Path) -> None:
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2, sort_keys=True)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

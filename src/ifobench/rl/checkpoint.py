@@ -1,0 +1,49 @@
+"""Checkpoints without pickle: tensors in safetensors, everything else (config, counters, scalars) in JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+TENSORS = "tensors.safetensors"
+META = "meta.json"
+
+
+def save_checkpoint(directory: str | Path, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
+    """Write ``tensors.safetensors`` and ``meta.json`` into ``directory`` (created if missing)."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.detach().contiguous() for k, v in tensors.items()}, str(directory / TENSORS))
+    (directory / META).write_text(json.dumps(meta, indent=2, sort_keys=True))
+
+
+def load_checkpoint(directory: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    directory = Path(directory)
+    return load_file(str(directory / TENSORS)), json.loads((directory / META).read_text())
+
+
+def optimizer_state(name: str, optimizer: torch.optim.Optimizer) -> tuple[dict[str, torch.Tensor], list[Any]]:
+    """An optimiser's per-parameter tensors (flattened under ``name``) and its JSON-able param groups."""
+    state = optimizer.state_dict()
+    tensors = {
+        f"{name}.{index}.{key}": torch.as_tensor(value)
+        for index, slot in state["state"].items()
+        for key, value in slot.items()
+    }
+    return tensors, state["param_groups"]
+
+
+def load_optimizer_state(
+    name: str, optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], groups: list[Any]
+) -> None:
+    slots: dict[int, dict[str, torch.Tensor]] = {}
+    prefix = f"{name}."
+    for key, value in tensors.items():
+        if key.startswith(prefix):
+            index, field = key[len(prefix) :].split(".", 1)
+            slots.setdefault(int(index), {})[field] = value
+    optimizer.load_state_dict({"state": slots, "param_groups": groups})

@@ -1,0 +1,89 @@
+"""Networks of the SAC core: a tanh-Gaussian actor and twin Q critics evaluated as one batched ensemble."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+LOG_STD_MIN = -20.0
+LOG_STD_MAX = 2.0
+_LOG_2PI = math.log(2.0 * math.pi)
+_LOG_2 = math.log(2.0)
+
+
+def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
+    """ReLU MLP ``in_dim -> hidden... -> out_dim``."""
+    layers: list[nn.Module] = []
+    for h in hidden:
+        layers += [nn.Linear(in_dim, h), nn.ReLU()]
+        in_dim = h
+    layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """Squashed Gaussian policy: ``a = tanh(mu + sigma * eps)`` (Haarnoja et al. 2018, appendix C)."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: tuple[int, ...]):
+        super().__init__()
+        self.act_dim = act_dim
+        self.net = mlp(in_dim, hidden, 2 * act_dim)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and clamped log standard deviation of the pre-tanh Gaussian."""
+        mean, log_std = self.net(x).split(self.act_dim, dim=-1)
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, x: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised action and its log-probability, with the tanh change of variables
+        ``log pi(a|s) = log N(u; mu, sigma) - sum log(1 - tanh(u)^2)`` written in its stable softplus form."""
+        mean, log_std = self(x)
+        eps = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        u = mean + log_std.exp() * eps
+        log_prob = (-0.5 * eps.square() - log_std - 0.5 * _LOG_2PI).sum(-1)
+        log_prob = log_prob - (2.0 * (_LOG_2 - u - F.softplus(-2.0 * u))).sum(-1)
+        return torch.tanh(u), log_prob
+
+    def log_prob(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``log pi(a|s)`` of given squashed actions (AIRL's discriminator needs it)."""
+        mean, log_std = self(x)
+        u = torch.atanh(action.clamp(-1.0 + 1e-6, 1.0 - 1e-6))
+        z = (u - mean) / log_std.exp()
+        log_prob = (-0.5 * z.square() - log_std - 0.5 * _LOG_2PI).sum(-1)
+        return log_prob - (2.0 * (_LOG_2 - u - F.softplus(-2.0 * u))).sum(-1)
+
+    def mode(self, x: torch.Tensor) -> torch.Tensor:
+        """The deterministic action ``tanh(mu)`` used for evaluation."""
+        return torch.tanh(self(x)[0])
+
+
+class EnsembleLinear(nn.Module):
+    """``n`` independent linear layers applied at once with ``torch.baddbmm`` (weights ``[n, in, out]``)."""
+
+    def __init__(self, n: int, in_dim: int, out_dim: int):
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_dim)
+        self.weight = nn.Parameter(torch.empty(n, in_dim, out_dim).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(n, 1, out_dim).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class TwinCritic(nn.Module):
+    """Clipped double-Q critics (Fujimoto et al. 2018) as one ensemble: ``Q(s, a) -> [n, B]``."""
+
+    def __init__(self, in_dim: int, hidden: tuple[int, ...], n: int = 2):
+        super().__init__()
+        self.n = n
+        dims = (in_dim, *hidden, 1)
+        self.layers = nn.ModuleList(EnsembleLinear(n, i, o) for i, o in zip(dims[:-1], dims[1:]))
+
+    def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        h = torch.cat([x, action], dim=-1).expand(self.n, -1, -1)
+        for layer in self.layers[:-1]:
+            h = F.relu(layer(h))
+        return self.layers[-1](h).squeeze(-1)
