@@ -10,7 +10,7 @@ is built in a temporary sibling directory and renamed into place by :meth:`Datas
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 CHUNKS_SIZE = 1000
 DATA_FILE_SIZE_MB = 100
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 
 
 def state_features(state_dim: int, action_dim: int | None = None, with_reward: bool = False) -> dict[str, dict]:
@@ -51,10 +52,11 @@ def state_features(state_dim: int, action_dim: int | None = None, with_reward: b
 
 @dataclass
 class Episode:
-    """One episode: its task string and one array per feature, first axis time."""
+    """One episode: its task string and one array per feature, first axis time (``videos``: [T, H, W, 3] uint8)."""
 
     task: str
     frames: dict[str, np.ndarray]
+    videos: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(next(iter(self.frames.values())))
@@ -82,7 +84,9 @@ class DatasetWriter:
         check_output_dir(self.out)
         self.fps = fps
         self.repo_id = repo_id or f"local/{self.out.name}"
-        self.user_features = {k: {**v, "shape": tuple(v["shape"])} for k, v in features.items()}
+        self.user_features = {k: {**v, "shape": tuple(v["shape"])} for k, v in features.items() if v["dtype"] != "video"}
+        self.video_features = {k: {**v, "shape": tuple(v["shape"])} for k, v in features.items() if v["dtype"] == "video"}
+        self._encoders: dict = {}
         self.features = {**self.user_features, **DEFAULT_FEATURES}
         self.schema = get_hf_features_from_features(self.features).arrow_schema
         self.tmp = temporary_sibling(self.out)
@@ -109,6 +113,9 @@ class DatasetWriter:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+        for encoder in self._encoders.values():
+            encoder.container.close()
+        self._encoders = {}
         discard(self.tmp)
 
     def add_episode(self, episode: Episode) -> None:
@@ -120,6 +127,8 @@ class DatasetWriter:
             raise ValueError("an episode needs at least one frame")
         if set(episode.frames) != set(self.user_features):
             raise ValueError(f"episode features {sorted(episode.frames)} != declared {sorted(self.user_features)}")
+        if set(episode.videos) != set(self.video_features):
+            raise ValueError(f"episode videos {sorted(episode.videos)} != declared {sorted(self.video_features)}")
         index = len(self.episode_rows)
         task_index = self.tasks.setdefault(episode.task, len(self.tasks))
         frame_index = np.arange(length, dtype=np.int64)
@@ -151,6 +160,11 @@ class DatasetWriter:
         stats = compute_episode_stats(
             {k: v.reshape(length, -1) if v.ndim > 1 else v for k, v in frames.items()}, self.features
         )
+        video_columns = {}
+        for key, video in episode.videos.items():
+            if video.shape != (length, *self.video_features[key]["shape"]):
+                raise ValueError(f"video {key}: shape {video.shape}, expected {(length, *self.video_features[key]['shape'])}")
+            stats[key] = self._append_video(key, video, video_columns)
         self.episode_stats.append(stats)
         self.episode_rows.append(
             {
@@ -164,10 +178,23 @@ class DatasetWriter:
                 **{f"stats/{k}/{s}": np.asarray(v).tolist() for k, st in stats.items() for s, v in st.items()},
                 "meta/episodes/chunk_index": 0,
                 "meta/episodes/file_index": 0,
+                **video_columns,
             }
         )
         self.total_frames += length
         self._frames_in_file += length
+
+    def _append_video(self, key: str, video: np.ndarray, columns: dict[str, Any]) -> dict:
+        """Encode one episode's frames of video ``key``; fills its episode columns and returns its statistics."""
+        from ifobench.data.video_feature import VideoEncoder, video_stats
+
+        if key not in self._encoders:
+            path = self.tmp / VIDEO_PATH.format(video_key=key, chunk_index=0, file_index=0)
+            self._encoders[key] = VideoEncoder(path, self.fps, *self.video_features[key]["shape"][:2])
+        start, end = self._encoders[key].append(video)
+        columns.update({f"videos/{key}/chunk_index": 0, f"videos/{key}/file_index": 0,
+                        f"videos/{key}/from_timestamp": start, f"videos/{key}/to_timestamp": end})
+        return video_stats(video)
 
     def finish(self, source: dict[str, Any]) -> Path:
         """Write the metadata and the provenance, then move the dataset into place."""
@@ -179,6 +206,8 @@ class DatasetWriter:
             raise ValueError("no episode to write")
         self._writer.close()
         self._writer = None
+        video_info = {key: encoder.close() for key, encoder in self._encoders.items()}
+        self._encoders = {}
         episodes_path = self.tmp / EPISODES_PATH.format(chunk_index=0, file_index=0)
         episodes_path.parent.mkdir(parents=True, exist_ok=True)
         table = pa.Table.from_pylist(self.episode_rows)
@@ -198,8 +227,11 @@ class DatasetWriter:
             "fps": self.fps,
             "splits": {"train": f"0:{len(self.episode_rows)}"},
             "data_path": DATA_PATH,
-            "video_path": None,
-            "features": {k: {**v, "shape": list(v["shape"])} for k, v in self.features.items()},
+            "video_path": VIDEO_PATH if self.video_features else None,
+            "features": {
+                **{k: {**v, "shape": list(v["shape"])} for k, v in self.features.items()},
+                **{k: {**v, "shape": list(v["shape"]), "info": video_info[k]} for k, v in self.video_features.items()},
+            },
         }
         write_info(info, self.tmp)
         provenance.write(self.tmp, source)

@@ -1,0 +1,265 @@
+"""Demonstrations from videos: fiducial markers seen by a calibrated camera become the state vector.
+
+Every frame is searched for ArUco/AprilTag markers (OpenCV's detector with sub-pixel corners); each marker's pose
+in the camera frame comes from ``solvePnP`` (IPPE for squares) with the configured intrinsics and distortion. A
+fixed world marker, if configured, defines the world frame: the camera is assumed static within a video, so its
+pose is the average over the frames where the world marker is seen. The config maps (marker, position or
+quaternion) pairs to slots of ``observation.state``; the marker streams are resampled to the dataset's fps and
+split at long gaps (see :mod:`ifobench.converters.resample`). One video gives one episode, or several when split.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ifobench.converters.resample import GapPolicy, Stream, resample
+from ifobench.data.errors import DatasetError
+from ifobench.data.tomlfile import read_toml
+from ifobench.data.writer import DatasetWriter, Episode, state_features
+
+FIELDS = {"position": 3, "quaternion": 4}
+VIDEO_KEY = "observation.image"
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One part of the state vector: a marker's ``position`` (x, y, z metres) or ``quaternion`` (x, y, z, w)."""
+
+    marker: int
+    field: str
+
+
+@dataclass(frozen=True)
+class VideoConfig:
+    """How to turn marker videos into states; loaded from TOML by :meth:`load`."""
+
+    fps: int
+    task: str
+    dictionary: str
+    camera_matrix: tuple[tuple[float, ...], ...]
+    distortion: tuple[float, ...]
+    marker_lengths: dict[int, float]
+    slots: tuple[Slot, ...]
+    gaps: GapPolicy
+    world_marker: int | None = None
+    keep_video: bool = False
+    success_at_end: bool = True
+
+    @property
+    def state_dim(self) -> int:
+        return sum(FIELDS[s.field] for s in self.slots)
+
+    @classmethod
+    def load(cls, path: str | Path) -> VideoConfig:
+        import cv2
+
+        root = read_toml(path)
+        root.check_unknown({"fps", "task", "dictionary", "camera", "world", "state", "max_gap_s", "on_long_gap",
+                            "min_episode_s", "keep_video", "success_at_end"})
+        dictionary = root.get("dictionary", str, "DICT_4X4_50")
+        if not dictionary.startswith("DICT_") or not hasattr(cv2.aruco, dictionary):
+            raise root.error("dictionary", f"unknown marker dictionary {dictionary!r} (e.g. DICT_4X4_50, DICT_APRILTAG_36h11)")
+        camera = root.table("camera")
+        camera.check_unknown({"matrix", "distortion"})
+        matrix = camera.numbers("matrix", (3, 3))
+        distortion = np.array(camera.get("distortion", list, [0.0] * 5), dtype=np.float64)
+        if distortion.ndim != 1 or len(distortion) not in (4, 5, 8, 12, 14):
+            raise camera.error("distortion", f"expected 4, 5, 8, 12 or 14 coefficients, got {len(distortion)}")
+        lengths: dict[int, float] = {}
+        world_marker = None
+        if "world" in root.data:
+            world = root.table("world")
+            world.check_unknown({"marker", "length"})
+            world_marker = world.get("marker", int)
+            lengths[world_marker] = world.positive("length")
+        slots = []
+        for entry in root.tables("state"):
+            entry.check_unknown({"marker", "field", "length"})
+            marker = entry.get("marker", int)
+            if marker == world_marker:
+                raise entry.error("marker", f"marker {marker} is the world marker")
+            length = entry.positive("length")
+            if lengths.setdefault(marker, length) != length:
+                raise entry.error("length", f"marker {marker} was given another length before ({lengths[marker]})")
+            slots.append(Slot(marker, entry.get("field", str, choices=tuple(FIELDS))))
+        fps = root.get("fps", int)
+        if fps <= 0:
+            raise root.error("fps", f"must be positive, got {fps}")
+        return cls(
+            fps=fps,
+            task=root.get("task", str),
+            dictionary=dictionary,
+            camera_matrix=tuple(map(tuple, matrix.tolist())),
+            distortion=tuple(distortion.tolist()),
+            marker_lengths=lengths,
+            slots=tuple(slots),
+            gaps=GapPolicy.from_table(root),
+            world_marker=world_marker,
+            keep_video=root.get("keep_video", bool, False),
+            success_at_end=root.get("success_at_end", bool, True),
+        )
+
+
+@dataclass
+class Track:
+    """What one video showed: frame times, each marker's detections, and the frames when kept."""
+
+    times: np.ndarray
+    positions: dict[int, list[tuple[float, np.ndarray]]]
+    rotations: dict[int, list[tuple[float, np.ndarray]]]
+    frames: list[np.ndarray] | None
+
+
+class MarkerTracker:
+    """Detects the configured markers in a grey image and estimates their poses in the camera frame."""
+
+    def __init__(self, config: VideoConfig):
+        import cv2
+
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, config.dictionary))
+        self.detector = cv2.aruco.ArucoDetector(dictionary, params)
+        self.matrix = np.array(config.camera_matrix)
+        self.distortion = np.array(config.distortion)
+        self.corners = {m: _square(length) for m, length in config.marker_lengths.items()}
+
+    def poses(self, grey: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """{marker id: (rotation 3x3, translation 3)} of the wanted markers seen in ``grey``."""
+        import cv2
+
+        corners, ids, _ = self.detector.detectMarkers(grey)
+        found = {}
+        for image_points, marker in zip(corners, [] if ids is None else ids.ravel()):
+            marker = int(marker)
+            if marker not in self.corners or marker in found:
+                continue
+            n, rvecs, tvecs, errors = cv2.solvePnPGeneric(
+                self.corners[marker], image_points.reshape(4, 2), self.matrix, self.distortion,
+                flags=cv2.SOLVEPNP_IPPE_SQUARE,
+            )
+            if n:
+                best = int(np.argmin(errors.ravel()))
+                found[marker] = (cv2.Rodrigues(rvecs[best])[0], tvecs[best].ravel())
+        return found
+
+
+def _square(length: float) -> np.ndarray:
+    h = length / 2
+    return np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
+
+
+def track(video: Path, config: VideoConfig, progress: bool = True) -> Track:
+    """Decode ``video`` with PyAV and record the pose of every configured marker in every frame."""
+    import av
+
+    tracker = MarkerTracker(config)
+    times: list[float] = []
+    positions: dict[int, list] = {m: [] for m in config.marker_lengths}
+    rotations: dict[int, list] = {m: [] for m in config.marker_lengths}
+    frames: list[np.ndarray] | None = [] if config.keep_video else None
+    try:
+        with av.open(str(video)) as container:
+            if not container.streams.video:
+                raise DatasetError(video, "no video stream in file")
+            stream = container.streams.video[0]
+            stream.thread_type = "AUTO"
+            rate = float(stream.average_rate or stream.guessed_rate or config.fps)
+            bar = tqdm(total=stream.frames or None, desc=video.name, unit="frame", disable=not progress, leave=False)
+            for i, frame in enumerate(container.decode(stream)):
+                t = float(frame.time) if frame.time is not None else i / rate
+                times.append(t)
+                for marker, (rotation, translation) in tracker.poses(frame.to_ndarray(format="gray")).items():
+                    positions[marker].append((t, translation))
+                    rotations[marker].append((t, rotation))
+                if frames is not None:
+                    frames.append(frame.to_ndarray(format="rgb24"))
+                bar.update()
+            bar.close()
+    except av.error.FFmpegError as e:
+        raise DatasetError(video, f"not a readable video ({e.strerror or e}); is it truncated or not a video?") from None
+    if not times:
+        raise DatasetError(video, "no frames decoded (empty or truncated video)")
+    for marker, seen in positions.items():
+        if not seen:
+            raise DatasetError(video, f"marker {marker} ({config.dictionary}) never detected in {len(times)} frames")
+    return Track(np.array(times), positions, rotations, frames)
+
+
+def marker_streams(track: Track, config: VideoConfig) -> list[Stream]:
+    """One stream per state slot, in the world frame when a world marker is configured."""
+    from scipy.spatial.transform import Rotation
+
+    world_r, world_t = np.eye(3), np.zeros(3)
+    if config.world_marker is not None:
+        world_r = Rotation.from_matrix(np.stack([r for _, r in track.rotations[config.world_marker]])).mean().as_matrix()
+        world_t = np.mean([t for _, t in track.positions[config.world_marker]], axis=0)
+    streams = []
+    for slot in config.slots:
+        times = np.array([t for t, _ in track.positions[slot.marker]])
+        if slot.field == "position":
+            values = np.stack([world_r.T @ (p - world_t) for _, p in track.positions[slot.marker]])
+        else:
+            values = Rotation.from_matrix(np.stack([world_r.T @ r for _, r in track.rotations[slot.marker]])).as_quat()
+            values = _continuous(values)
+        streams.append(Stream(f"marker {slot.marker} {slot.field}", times, values))
+    return streams
+
+
+def _continuous(quaternions: np.ndarray) -> np.ndarray:
+    """Flip signs so consecutive quaternions lie in the same hemisphere (q and -q are the same rotation)."""
+    out = quaternions.copy()
+    if out[0, 3] < 0:
+        out[0] = -out[0]
+    for i in range(1, len(out)):
+        if out[i] @ out[i - 1] < 0:
+            out[i] = -out[i]
+    return out
+
+
+def _normalise_quaternions(states: np.ndarray, slots: tuple[Slot, ...]) -> np.ndarray:
+    offset = 0
+    for slot in slots:
+        width = FIELDS[slot.field]
+        if slot.field == "quaternion":
+            block = states[:, offset : offset + width]
+            states[:, offset : offset + width] = block / np.linalg.norm(block, axis=1, keepdims=True)
+        offset += width
+    return states
+
+
+def _nearest_frames(track: Track, start: float, count: int, fps: int) -> np.ndarray:
+    grid = start + np.arange(count) / fps
+    index = np.clip(np.searchsorted(track.times, grid), 1, len(track.times) - 1)
+    index -= (grid - track.times[index - 1]) < (track.times[index] - grid)
+    return np.stack([track.frames[i] for i in index])
+
+
+def convert_video(videos: list[str | Path], config: VideoConfig, out: str | Path, progress: bool = True) -> Path:
+    """Track the markers in ``videos`` and write the state-only dataset to ``out`` (atomically)."""
+    features = state_features(config.state_dim)
+    reports = []
+    with DatasetWriter(out, fps=config.fps, features=features) as writer:
+        for video in tqdm([Path(v) for v in videos], desc="videos", unit="video", disable=not progress or len(videos) < 2):
+            if not video.is_file():
+                raise DatasetError(video, "video file not found")
+            tracked = track(video, config, progress)
+            segments, gaps = resample(marker_streams(tracked, config), config.fps, config.gaps.max_gap_s)
+            kept, report = config.gaps.apply(segments, gaps, config.fps)
+            for i, segment in enumerate(kept):
+                states = _normalise_quaternions(segment.values, config.slots).astype(np.float32)
+                success = np.zeros(len(states), bool)
+                success[-1] = config.success_at_end and i == len(kept) - 1 and segment is segments[-1]
+                videos_kept = {VIDEO_KEY: _nearest_frames(tracked, segment.start, len(states), config.fps)} if config.keep_video else {}
+                writer.add_episode(Episode(task=config.task, frames={"observation.state": states, "next.success": success}, videos=videos_kept))
+            detected = {m: len(p) for m, p in tracked.positions.items()}
+            reports.append({"file": video.name, "frames": len(tracked.times), "detected": detected,
+                            "episodes": len(kept), **report})
+        if not writer.episode_rows:
+            raise DatasetError(videos[0], "no episode left after gap handling (see --config max_gap_s, min_episode_s)")
+        config_record = {**asdict(config), "marker_lengths": {str(k): v for k, v in config.marker_lengths.items()}}
+        return writer.finish({"kind": "video", "config": config_record, "videos": reports})
