@@ -25,14 +25,14 @@ def render(poses: dict[int, tuple[np.ndarray, np.ndarray, float]], seed: int = 0
     rng = np.random.default_rng(seed)
     image = np.full((HEIGHT, WIDTH, 3), 110, np.uint8) + rng.integers(0, 8, (HEIGHT, WIDTH, 1), dtype=np.uint8)
     dictionary = cv2.aruco.getPredefinedDictionary(DICTIONARY)
-    side, pad = 60, 15
+    side, pad = 60, 8
     for marker_id, (rvec, tvec, length) in poses.items():
         tile = np.full((side + 2 * pad, side + 2 * pad), 255, np.uint8)
         tile[pad : pad + side, pad : pad + side] = cv2.aruco.generateImageMarker(dictionary, marker_id, side)
-        # the white margin is part of the rendered square, so project the padded outline
-        scale = (side + 2 * pad) / side
-        projected, _ = cv2.projectPoints(corners_3d(length * scale), rvec, tvec, CAMERA_MATRIX, DISTORTION)
-        src = np.array([[0, 0], [tile.shape[1], 0], [tile.shape[1], tile.shape[0]], [0, tile.shape[0]]], np.float32)
+        # the black square's corners land exactly on their distorted projections; the white margin follows
+        projected, _ = cv2.projectPoints(corners_3d(length), rvec, tvec, CAMERA_MATRIX, DISTORTION)
+        a, b = pad - 0.5, pad + side - 0.5  # pixel centres are integers, so the square's edges are half a pixel out
+        src = np.array([[a, a], [b, a], [b, b], [a, b]], np.float32)
         homography = cv2.getPerspectiveTransform(src, projected.reshape(4, 2).astype(np.float32))
         warped = cv2.warpPerspective(tile, homography, (WIDTH, HEIGHT), flags=cv2.INTER_LINEAR)
         mask = cv2.warpPerspective(np.ones_like(tile), homography, (WIDTH, HEIGHT), flags=cv2.INTER_NEAREST)

@@ -29,6 +29,12 @@ def register(groups: argparse._SubParsersAction) -> None:
     scripted.add_argument("--workers", type=int, default=1, help="parallel rollout processes")
     scripted.set_defaults(func=_convert_scripted)
 
+    video = sources.add_parser("video", help="track fiducial markers in videos seen by a calibrated camera")
+    video.add_argument("videos", nargs="+", metavar="VIDEO", help="video files; each gives one episode (or more, split at long gaps)")
+    video.add_argument("--config", required=True, help="TOML: camera, markers -> state slots, fps, gap handling")
+    video.add_argument("--out", required=True, help="new or empty output directory")
+    video.set_defaults(func=_convert_video)
+
     info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
     info.add_argument("dir")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -59,6 +65,30 @@ def _convert_scripted(args: argparse.Namespace) -> int:
     out = convert_scripted(recipe, args.out, workers=args.workers)
     _print_summary(out)
     return 0
+
+
+def _convert_video(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.converters.video import VideoConfig, convert_video
+    from ifobench.data.atomic import check_output_dir
+
+    config = VideoConfig.load(args.config)
+    check_output_dir(Path(args.out))
+    out = convert_video(args.videos, config, args.out)
+    _print_summary(out)
+    _print_inputs(out)
+    return 0
+
+
+def _print_inputs(root) -> None:
+    """One line per input file of a video or MCAP conversion: episodes made, gaps split at, what was dropped."""
+    from ifobench.data.verify import summary
+
+    for entry in (summary(root)["source"] or {}).get("inputs", []):
+        gaps = ", ".join(f"{a:.2f}-{b:.2f}s" for a, b in entry["gaps_s"]) or "none"
+        line = f"input     {entry['file']}: {entry['episodes']} episode(s), long gaps {gaps}"
+        print(line + "".join(f"; dropped {d}" for d in entry["dropped"]))
 
 
 def _print_summary(root, as_json: bool = False) -> None:

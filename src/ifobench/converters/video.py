@@ -2,8 +2,8 @@
 
 Every frame is searched for ArUco/AprilTag markers (OpenCV's detector with sub-pixel corners); each marker's pose
 in the camera frame comes from ``solvePnP`` (IPPE for squares) with the configured intrinsics and distortion. A
-fixed world marker, if configured, defines the world frame: the camera is assumed static within a video, so its
-pose is the average over the frames where the world marker is seen. The config maps (marker, position or
+fixed world marker, if configured, defines the world frame: the camera is assumed static within a video, so the
+world marker's pose is solved once from its corners averaged over every frame where it is seen. The config maps (marker, position or
 quaternion) pairs to slots of ``observation.state``; the marker streams are resampled to the dataset's fps and
 split at long gaps (see :mod:`ifobench.converters.resample`). One video gives one episode, or several when split.
 """
@@ -19,10 +19,12 @@ from tqdm import tqdm
 from ifobench.converters.resample import GapPolicy, Stream, resample
 from ifobench.data.errors import DatasetError
 from ifobench.data.tomlfile import read_toml
+from ifobench.data.video_feature import video_feature
 from ifobench.data.writer import DatasetWriter, Episode, state_features
 
 FIELDS = {"position": 3, "quaternion": 4}
 VIDEO_KEY = "observation.image"
+AMBIGUITY_PX = 0.5
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,7 @@ class Track:
     positions: dict[int, list[tuple[float, np.ndarray]]]
     rotations: dict[int, list[tuple[float, np.ndarray]]]
     frames: list[np.ndarray] | None
+    world: tuple[np.ndarray, np.ndarray] = (np.eye(3), np.zeros(3))
 
 
 class MarkerTracker:
@@ -127,25 +130,54 @@ class MarkerTracker:
         self.matrix = np.array(config.camera_matrix)
         self.distortion = np.array(config.distortion)
         self.corners = {m: _square(length) for m, length in config.marker_lengths.items()}
+        self.last: dict[int, np.ndarray] = {}
+        self.world_marker = config.world_marker
+        self.world_corners: list[np.ndarray] = []
 
     def poses(self, grey: np.ndarray) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """{marker id: (rotation 3x3, translation 3)} of the wanted markers seen in ``grey``."""
         import cv2
 
         corners, ids, _ = self.detector.detectMarkers(grey)
-        found = {}
+        found, seen = {}, set()
         for image_points, marker in zip(corners, [] if ids is None else ids.ravel()):
             marker = int(marker)
-            if marker not in self.corners or marker in found:
+            if marker not in self.corners or marker in seen:
                 continue
-            n, rvecs, tvecs, errors = cv2.solvePnPGeneric(
-                self.corners[marker], image_points.reshape(4, 2), self.matrix, self.distortion,
-                flags=cv2.SOLVEPNP_IPPE_SQUARE,
-            )
-            if n:
-                best = int(np.argmin(errors.ravel()))
-                found[marker] = (cv2.Rodrigues(rvecs[best])[0], tvecs[best].ravel())
+            seen.add(marker)
+            if marker == self.world_marker:
+                self.world_corners.append(image_points.reshape(4, 2))
+            elif (pose := self._solve(marker, image_points.reshape(4, 2))) is not None:
+                found[marker] = pose
         return found
+
+    def world_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The static world marker's pose in the camera frame, from its corners averaged over all frames."""
+        self.last.pop(self.world_marker, None)
+        return self._solve(self.world_marker, np.mean(self.world_corners, axis=0))
+
+    def _solve(self, marker: int, image_points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        import cv2
+
+        n, rvecs, tvecs, errors = cv2.solvePnPGeneric(
+            self.corners[marker], image_points, self.matrix, self.distortion, flags=cv2.SOLVEPNP_IPPE_SQUARE
+        )
+        if not n:
+            return None
+        return self._pick(marker, [cv2.Rodrigues(r)[0] for r in rvecs], tvecs, errors.ravel())
+
+    def _pick(self, marker: int, rotations: list, tvecs: list, errors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Resolve IPPE's two-fold ambiguity: the solution nearest the marker's last rotation, unless it
+        reprojects clearly worse; the lowest reprojection error on first sight."""
+        best = int(np.argmin(errors))
+        last = self.last.get(marker)
+        if last is not None and len(rotations) == 2:
+            distance = [np.arccos(np.clip((np.trace(last.T @ r) - 1) / 2, -1, 1)) for r in rotations]
+            nearest = int(np.argmin(distance))
+            if errors[nearest] <= 2 * errors[best] + AMBIGUITY_PX:
+                best = nearest
+        self.last[marker] = rotations[best]
+        return rotations[best], tvecs[best].ravel()
 
 
 def _square(length: float) -> np.ndarray:
@@ -159,8 +191,8 @@ def track(video: Path, config: VideoConfig, progress: bool = True) -> Track:
 
     tracker = MarkerTracker(config)
     times: list[float] = []
-    positions: dict[int, list] = {m: [] for m in config.marker_lengths}
-    rotations: dict[int, list] = {m: [] for m in config.marker_lengths}
+    positions: dict[int, list] = {s.marker: [] for s in config.slots}
+    rotations: dict[int, list] = {s.marker: [] for s in config.slots}
     frames: list[np.ndarray] | None = [] if config.keep_video else None
     try:
         with av.open(str(video)) as container:
@@ -184,20 +216,21 @@ def track(video: Path, config: VideoConfig, progress: bool = True) -> Track:
         raise DatasetError(video, f"not a readable video ({e.strerror or e}); is it truncated or not a video?") from None
     if not times:
         raise DatasetError(video, "no frames decoded (empty or truncated video)")
-    for marker, seen in positions.items():
-        if not seen:
+    seen = {m: len(p) for m, p in positions.items()}
+    if config.world_marker is not None:
+        seen[config.world_marker] = len(tracker.world_corners)
+    for marker, count in seen.items():
+        if not count:
             raise DatasetError(video, f"marker {marker} ({config.dictionary}) never detected in {len(times)} frames")
-    return Track(np.array(times), positions, rotations, frames)
+    world = tracker.world_pose() if config.world_marker is not None else (np.eye(3), np.zeros(3))
+    return Track(np.array(times), positions, rotations, frames, world)
 
 
 def marker_streams(track: Track, config: VideoConfig) -> list[Stream]:
     """One stream per state slot, in the world frame when a world marker is configured."""
     from scipy.spatial.transform import Rotation
 
-    world_r, world_t = np.eye(3), np.zeros(3)
-    if config.world_marker is not None:
-        world_r = Rotation.from_matrix(np.stack([r for _, r in track.rotations[config.world_marker]])).mean().as_matrix()
-        world_t = np.mean([t for _, t in track.positions[config.world_marker]], axis=0)
+    world_r, world_t = track.world
     streams = []
     for slot in config.slots:
         times = np.array([t for t, _ in track.positions[slot.marker]])
@@ -239,15 +272,32 @@ def _nearest_frames(track: Track, start: float, count: int, fps: int) -> np.ndar
     return np.stack([track.frames[i] for i in index])
 
 
+def _frame_size(video: Path) -> tuple[int, int]:
+    import av
+
+    try:
+        with av.open(str(video)) as container:
+            stream = container.streams.video[0]
+            return stream.height, stream.width
+    except (av.error.FFmpegError, IndexError) as e:
+        raise DatasetError(video, f"not a readable video ({e})") from None
+
+
 def convert_video(videos: list[str | Path], config: VideoConfig, out: str | Path, progress: bool = True) -> Path:
     """Track the markers in ``videos`` and write the state-only dataset to ``out`` (atomically)."""
+    videos = [Path(v) for v in videos]
+    for video in videos:
+        if not video.is_file():
+            raise DatasetError(video, "video file not found")
     features = state_features(config.state_dim)
+    if config.keep_video:
+        features[VIDEO_KEY] = video_feature(*_frame_size(videos[0]))
     reports = []
     with DatasetWriter(out, fps=config.fps, features=features) as writer:
-        for video in tqdm([Path(v) for v in videos], desc="videos", unit="video", disable=not progress or len(videos) < 2):
-            if not video.is_file():
-                raise DatasetError(video, "video file not found")
+        for video in tqdm(videos, desc="videos", unit="video", disable=not progress or len(videos) < 2):
             tracked = track(video, config, progress)
+            if config.keep_video and tracked.frames[0].shape != features[VIDEO_KEY]["shape"]:
+                raise DatasetError(video, f"frame size {tracked.frames[0].shape[:2]} differs from the first video's")
             segments, gaps = resample(marker_streams(tracked, config), config.fps, config.gaps.max_gap_s)
             kept, report = config.gaps.apply(segments, gaps, config.fps)
             for i, segment in enumerate(kept):
@@ -262,4 +312,4 @@ def convert_video(videos: list[str | Path], config: VideoConfig, out: str | Path
         if not writer.episode_rows:
             raise DatasetError(videos[0], "no episode left after gap handling (see --config max_gap_s, min_episode_s)")
         config_record = {**asdict(config), "marker_lengths": {str(k): v for k, v in config.marker_lengths.items()}}
-        return writer.finish({"kind": "video", "config": config_record, "videos": reports})
+        return writer.finish({"kind": "video", "config": config_record, "inputs": reports})
