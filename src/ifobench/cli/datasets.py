@@ -35,6 +35,12 @@ def register(groups: argparse._SubParsersAction) -> None:
     video.add_argument("--out", required=True, help="new or empty output directory")
     video.set_defaults(func=_convert_video)
 
+    mcap = sources.add_parser("mcap", help="map topics and fields of MCAP robot logs (JSON, ROS 2, protobuf) to states")
+    mcap.add_argument("files", nargs="+", metavar="FILE", help="MCAP files; each is one episode unless the config names an episode_topic")
+    mcap.add_argument("--config", required=True, help="TOML: topics/fields -> state slots, fps, gap handling, episode_topic")
+    mcap.add_argument("--out", required=True, help="new or empty output directory")
+    mcap.set_defaults(func=_convert_mcap)
+
     info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
     info.add_argument("dir")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -76,6 +82,20 @@ def _convert_video(args: argparse.Namespace) -> int:
     config = VideoConfig.load(args.config)
     check_output_dir(Path(args.out))
     out = convert_video(args.videos, config, args.out)
+    _print_summary(out)
+    _print_inputs(out)
+    return 0
+
+
+def _convert_mcap(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.converters.mcap import McapConfig, convert_mcap
+    from ifobench.data.atomic import check_output_dir
+
+    config = McapConfig.load(args.config)
+    check_output_dir(Path(args.out))
+    out = convert_mcap(args.files, config, args.out)
     _print_summary(out)
     _print_inputs(out)
     return 0

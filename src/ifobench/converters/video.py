@@ -201,17 +201,16 @@ def track(video: Path, config: VideoConfig, progress: bool = True) -> Track:
             stream = container.streams.video[0]
             stream.thread_type = "AUTO"
             rate = float(stream.average_rate or stream.guessed_rate or config.fps)
-            bar = tqdm(total=stream.frames or None, desc=video.name, unit="frame", disable=not progress, leave=False)
-            for i, frame in enumerate(container.decode(stream)):
-                t = float(frame.time) if frame.time is not None else i / rate
-                times.append(t)
-                for marker, (rotation, translation) in tracker.poses(frame.to_ndarray(format="gray")).items():
-                    positions[marker].append((t, translation))
-                    rotations[marker].append((t, rotation))
-                if frames is not None:
-                    frames.append(frame.to_ndarray(format="rgb24"))
-                bar.update()
-            bar.close()
+            with tqdm(total=stream.frames or None, desc=video.name, unit="frame", disable=not progress, leave=False) as bar:
+                for i, frame in enumerate(container.decode(stream)):
+                    t = float(frame.time) if frame.time is not None else i / rate
+                    times.append(t)
+                    for marker, (rotation, translation) in tracker.poses(frame.to_ndarray(format="gray")).items():
+                        positions[marker].append((t, translation))
+                        rotations[marker].append((t, rotation))
+                    if frames is not None:
+                        frames.append(frame.to_ndarray(format="rgb24"))
+                    bar.update()
     except av.error.FFmpegError as e:
         raise DatasetError(video, f"not a readable video ({e.strerror or e}); is it truncated or not a video?") from None
     if not times:
