@@ -41,6 +41,17 @@ def register(groups: argparse._SubParsersAction) -> None:
     mcap.add_argument("--out", required=True, help="new or empty output directory")
     mcap.set_defaults(func=_convert_mcap)
 
+    hub = sources.add_parser("hub", help="state-only version of a LeRobot v3.0 dataset from the Hugging Face hub")
+    hub.add_argument("repo_id", metavar="REPO_ID", help="hub dataset id such as lerobot/metaworld_mt50, or a local copy")
+    hub.add_argument("--out", required=True, help="new or empty output directory")
+    hub.add_argument("--revision", help="branch, tag or commit to fetch (default: main)")
+    hub.add_argument("--state-key", default="observation.environment_state", help="source feature that becomes observation.state")
+    hub.add_argument("--keep-actions", action="store_true", help="also keep the source's actions (oracle track)")
+    hub.add_argument("--keep-rewards", action="store_true", help="also keep next.reward")
+    hub.add_argument("--endpoint", help="hub address (default: $HF_ENDPOINT or huggingface.co)")
+    hub.add_argument("--cache-dir", help="huggingface_hub cache directory (default: $HF_HOME/hub)")
+    hub.set_defaults(func=_convert_hub)
+
     info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
     info.add_argument("dir")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -98,6 +109,19 @@ def _convert_mcap(args: argparse.Namespace) -> int:
     out = convert_mcap(args.files, config, args.out)
     _print_summary(out)
     _print_inputs(out)
+    return 0
+
+
+def _convert_hub(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.converters.hub import HubRecipe, convert_hub
+    from ifobench.data.atomic import check_output_dir
+
+    recipe = HubRecipe(args.repo_id, args.revision, args.state_key, args.keep_actions, args.keep_rewards,
+                       args.endpoint, args.cache_dir)
+    check_output_dir(Path(args.out))
+    _print_summary(convert_hub(recipe, args.out))
     return 0
 
 

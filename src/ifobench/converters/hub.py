@@ -1,0 +1,104 @@
+"""State-only versions of LeRobot datasets published on the Hugging Face hub.
+
+Only ``meta/**`` and ``data/**`` are downloaded (``huggingface_hub.snapshot_download`` with ``allow_patterns``), so
+videos never are; images embedded in the parquet files are skipped by reading only the columns needed. For
+lerobot/metaworld_mt50 the 39-d ``observation.environment_state`` (Meta-World's full observation) becomes our
+``observation.state``; its 4-d ``observation.state`` (hand and gripper only) is dropped, as are actions and rewards
+unless asked for.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+from tqdm import tqdm
+
+from ifobench.data.errors import DatasetError
+from ifobench.data.writer import DatasetWriter, Episode, state_features
+
+ALLOW_PATTERNS = ["meta/**", "data/**"]
+
+
+@dataclass(frozen=True)
+class HubRecipe:
+    """Which dataset to fetch and which of its features to keep."""
+
+    repo_id: str
+    revision: str | None = None
+    state_key: str = "observation.environment_state"
+    keep_actions: bool = False
+    keep_rewards: bool = False
+    endpoint: str | None = None
+    cache_dir: str | None = None
+
+
+def fetch(recipe: HubRecipe) -> Path:
+    """A local copy of the dataset's metadata and data files: ``repo_id`` itself when it is a local directory."""
+    if Path(recipe.repo_id).is_dir():
+        return Path(recipe.repo_id)
+    from huggingface_hub import snapshot_download
+
+    return Path(snapshot_download(
+        recipe.repo_id, repo_type="dataset", revision=recipe.revision, allow_patterns=ALLOW_PATTERNS,
+        endpoint=recipe.endpoint, cache_dir=recipe.cache_dir,
+    ))
+
+
+def _feature(info: dict, info_path: Path, key: str, dims: int | None = None) -> int:
+    features = info.get("features", {})
+    if key not in features:
+        raise DatasetError(info_path, f"source dataset has no feature {key!r} (features: {', '.join(features)})")
+    shape = features[key].get("shape", [1])
+    if len(shape) != 1 or (dims is not None and shape[0] != dims):
+        raise DatasetError(info_path, f"feature {key!r} has shape {shape}, expected a {dims or 'n'}-vector")
+    return int(shape[0])
+
+
+def convert_hub(recipe: HubRecipe, out: str | Path, progress: bool = True) -> Path:
+    """Fetch ``recipe.repo_id`` and write its state-only version to ``out`` (atomically)."""
+    root = fetch(recipe)
+    info_path = root / "meta" / "info.json"
+    if not info_path.is_file():
+        raise DatasetError(info_path, "missing: not a LeRobot dataset")
+    info = json.loads(info_path.read_text())
+    if info.get("codebase_version") != "v3.0":
+        raise DatasetError(info_path, f"codebase_version {info.get('codebase_version')!r}; only LeRobot v3.0 is read")
+    state_dim = _feature(info, info_path, recipe.state_key)
+    columns = {"observation.state": recipe.state_key}
+    action_dim = None
+    if recipe.keep_actions:
+        action_dim = _feature(info, info_path, "action")
+        columns["action"] = "action"
+    if recipe.keep_rewards:
+        _feature(info, info_path, "next.reward", 1)
+        columns["next.reward"] = "next.reward"
+    has_success = "next.success" in info.get("features", {})
+    tasks = pq.read_table(root / "meta" / "tasks.parquet").to_pandas()
+    task_names = {int(i): str(t) for t, i in zip(tasks.index, tasks["task_index"])}
+    files = sorted((root / "data").rglob("*.parquet"))
+    if not files:
+        raise DatasetError(root / "data", "no data files")
+    read = [*columns.values(), "episode_index", "frame_index", "task_index", *(["next.success"] if has_success else [])]
+    with DatasetWriter(out, fps=int(info["fps"]), features=state_features(state_dim, action_dim, recipe.keep_rewards)) as writer:
+        for file in tqdm(files, desc="data files", unit="file", disable=not progress):
+            table = pq.read_table(file, columns=list(dict.fromkeys(read)))
+            for episode in pc.unique(table.column("episode_index")).to_pylist():
+                rows = table.filter(pc.equal(table.column("episode_index"), episode))
+                rows = rows.take(pc.sort_indices(rows.column("frame_index")))
+                frames = {ours: np.stack(rows.column(theirs).to_numpy(zero_copy_only=False)).astype(np.float32)
+                          for ours, theirs in columns.items()}
+                if "next.reward" in frames:
+                    frames["next.reward"] = frames["next.reward"].reshape(-1)
+                length = rows.num_rows
+                frames["next.success"] = (rows.column("next.success").to_numpy(zero_copy_only=False).astype(bool)
+                                          if has_success else np.zeros(length, bool))
+                task = task_names[int(rows.column("task_index")[0].as_py())]
+                writer.add_episode(Episode(task=task, frames=frames))
+        source = {"kind": "lerobot-hub", "recipe": asdict(recipe), "source_codebase_version": info["codebase_version"],
+                  "source_episodes": info.get("total_episodes"), "state_from": recipe.state_key}
+        return writer.finish(source)

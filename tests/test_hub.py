@@ -1,0 +1,106 @@
+"""Hub converter: a small local dataset with lerobot/metaworld_mt50's schema, served by a hub on 127.0.0.1."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import datasets
+import numpy as np
+import pytest
+
+from _checks import assert_refused, assert_sound
+from _servers import hub_handler, serve
+from ifobench.cli import main
+from ifobench.data.loader import load_demos
+
+REPO_ID = "lerobot/metaworld_mt50"
+EPISODES, FRAMES = 3, 12
+TASKS = ("Reach the goal", "Push the puck to the goal")
+
+
+def environment_state(episode: int, frame: int) -> np.ndarray:
+    return (np.arange(39) * 0.01 + episode + frame * 0.001).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def mt50_like(tmp_path_factory) -> Path:
+    """Built with LeRobot's own writer: the schema of lerobot/metaworld_mt50, images embedded, tiny."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path_factory.mktemp("hub") / "metaworld_mt50"
+    vector = lambda n: {"dtype": "float32", "shape": (n,), "names": None}  # noqa: E731
+    features = {
+        "observation.state": vector(4),
+        "observation.environment_state": vector(39),
+        "action": vector(4),
+        "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+        "observation.image": {"dtype": "image", "shape": (16, 16, 3), "names": ["height", "width", "channels"]},
+    }
+    dataset = LeRobotDataset.create(REPO_ID, fps=80, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    # LeRobot 0.4.4 hands (1,)-shaped floats to datasets' Value.encode_example, whose float() of a 1-element
+    # array NumPy 2.4 refuses; unwrap them for this fixture only
+    patch = pytest.MonkeyPatch()
+    encode = datasets.features.Value.encode_example
+    patch.setattr(datasets.features.Value, "encode_example",
+                  lambda self, v: encode(self, v.item() if isinstance(v, np.ndarray) and v.size == 1 else v))
+    for episode in range(EPISODES):
+        for frame in range(FRAMES):
+            dataset.add_frame({
+                "observation.state": environment_state(episode, frame)[:4],
+                "observation.environment_state": environment_state(episode, frame),
+                "action": rng.uniform(-25, 25, 4).astype(np.float32),
+                "next.reward": np.array([frame / 10], np.float32),
+                "next.success": np.array([frame == FRAMES - 1]),
+                "observation.image": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
+                "task": TASKS[episode % 2],
+            })
+        dataset.save_episode()
+    dataset.finalize()
+    patch.undo()
+    return root
+
+
+@pytest.fixture
+def hub(mt50_like, monkeypatch, tmp_path):
+    """A hub on 127.0.0.1 serving the fixture; yields (endpoint, list of file paths downloaded)."""
+    import huggingface_hub.constants
+
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", False)
+    requested: list[str] = []
+    with serve(hub_handler(REPO_ID, mt50_like, requested)) as endpoint:
+        yield endpoint, requested
+
+
+def test_hub_download_keeps_environment_state(hub, mt50_like, tmp_path):
+    endpoint, requested = hub
+    out = tmp_path / "ds"
+    assert main(["datasets", "convert", "hub", REPO_ID, "--out", str(out), "--endpoint", endpoint,
+                 "--cache-dir", str(tmp_path / "cache")]) == 0
+    assert requested and all(p.startswith(("meta/", "data/")) for p in requested)
+    dataset = assert_sound(out)
+    assert dataset.meta.fps == 80 and dataset.meta.total_episodes == EPISODES
+    assert set(dataset.meta.features) >= {"observation.state", "next.success"}
+    assert not {"action", "observation.image", "observation.environment_state"} & set(dataset.meta.features)
+    demos = load_demos(out)
+    assert demos.states.shape == (EPISODES * FRAMES, 39)
+    assert np.allclose(demos.states[FRAMES + 2].numpy(), environment_state(1, 2))
+    assert demos.tasks == [TASKS[0], TASKS[1]]
+    assert json.loads((out / "meta/ifobench.json").read_text())["source"]["state_from"] == "observation.environment_state"
+
+
+def test_local_copy_with_actions_and_rewards(mt50_like, tmp_path):
+    out = tmp_path / "ds"
+    assert main(["datasets", "convert", "hub", str(mt50_like), "--out", str(out), "--keep-actions", "--keep-rewards"]) == 0
+    dataset = assert_sound(out)
+    assert dataset.meta.features["action"]["shape"] in ((4,), [4])
+    item = dataset[FRAMES - 1]
+    assert bool(item["next.success"]) and abs(float(item["next.reward"]) - (FRAMES - 1) / 10) < 1e-6
+
+
+def test_missing_feature_is_refused(mt50_like, tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(mt50_like), "--out", str(out), "--state-key", "observation.joints"],
+                   out, capsys, str(mt50_like / "meta" / "info.json"), "no feature 'observation.joints'")
