@@ -64,3 +64,35 @@ def hub_handler(repo_id: str, root: Path, requested: list[str]) -> type[BaseHTTP
                 self.wfile.write(data)
 
     return Hub
+
+
+def file_handler(data: bytes, drop_first_at: int | None, ranges: list[str]) -> type[BaseHTTPRequestHandler]:
+    """Serves ``data`` at any path, honouring ``Range``; the first response is cut after ``drop_first_at`` bytes."""
+    state = {"dropped": drop_first_at is None}
+
+    class Files(BaseHTTPRequestHandler):
+        def log_message(self, *args) -> None:
+            pass
+
+        def do_GET(self) -> None:
+            start = 0
+            if header := self.headers.get("Range"):
+                ranges.append(header)
+                start = int(header.removeprefix("bytes=").split("-")[0])
+            if start >= len(data):
+                self.send_error(416)
+                return
+            self.send_response(206 if start else 200)
+            self.send_header("Content-Length", str(len(data) - start))
+            if start:
+                self.send_header("Content-Range", f"bytes {start}-{len(data) - 1}/{len(data)}")
+            self.end_headers()
+            if not state["dropped"]:
+                state["dropped"] = True
+                self.wfile.write(data[start:drop_first_at])
+                self.wfile.flush()
+                self.close_connection = True
+                return
+            self.wfile.write(data[start:])
+
+    return Files

@@ -52,6 +52,16 @@ def register(groups: argparse._SubParsersAction) -> None:
     hub.add_argument("--cache-dir", help="huggingface_hub cache directory (default: $HF_HOME/hub)")
     hub.set_defaults(func=_convert_hub)
 
+    listing = commands.add_parser("list", help="the published datasets described by dataset cards")
+    listing.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
+    listing.set_defaults(func=_list)
+
+    download = commands.add_parser("download", help="download a published dataset, resume if interrupted, verify its sha256")
+    download.add_argument("name", metavar="NAME", help="a name from `ifobench datasets list`")
+    download.add_argument("--out", help="new or empty output directory (default: downloads/NAME)")
+    download.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
+    download.set_defaults(func=_download)
+
     info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
     info.add_argument("dir")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -122,6 +132,33 @@ def _convert_hub(args: argparse.Namespace) -> int:
                        args.endpoint, args.cache_dir)
     check_output_dir(Path(args.out))
     _print_summary(convert_hub(recipe, args.out))
+    return 0
+
+
+def _cards(args: argparse.Namespace) -> dict:
+    from ifobench.data.download import CARDS_DIR, cards
+
+    return cards(args.cards or CARDS_DIR)
+
+
+def _list(args: argparse.Namespace) -> int:
+    for card in _cards(args).values():
+        where = card.location + (f"@{card.revision}" if card.revision else "")
+        print(f"{card.name:<28} {card.size / 1e6:9.1f} MB  {card.license:<12} {card.kind}:{where}")
+        print(f"{'':<28} {card.description}")
+    return 0
+
+
+def _download(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.data.download import download
+
+    found = _cards(args)
+    if args.name not in found:
+        raise ValueError(f"unknown dataset {args.name!r} (known: {', '.join(found) or 'none'})")
+    out = download(found[args.name], args.out or Path("downloads") / args.name)
+    print(f"{out}: downloaded, sha256 verified")
     return 0
 
 
