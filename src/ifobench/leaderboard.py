@@ -1,0 +1,365 @@
+"""The result tables: ``leaderboard/README.md``, built from the result JSONs the runner writes.
+
+One file per cell, ``<suite>/<submission>/<task>/seed-<n>.json``, becomes one row per submission in one table per
+suite and track. The ``ifo`` and ``oracle`` tables follow each other and both show the ``reference`` rows (the
+scripted expert and random) as bounds, so a reader sees how much is lost without actions. Aggregates follow
+Agarwal et al. 2021, Deep Reinforcement Learning at the Edge of the Statistical Precipice (IQM and mean with
+stratified bootstrap intervals, computed with rliable).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections import Counter
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ifobench.harness.results import SCHEMA
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+LEADERBOARD_README = REPO_ROOT / "leaderboard" / "README.md"
+TRACKS = {"ifo": "observations only, no actions", "oracle": "observations and the expert's actions"}
+REFERENCE = "reference"
+EXPERT = "expert"
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
+Z_95 = 1.959963984540054
+MISSING = "–"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One result file, reduced to what the tables show."""
+
+    path: Path
+    suite: str
+    suite_hash: str
+    suite_tasks: tuple[str, ...]
+    submission: str
+    track: str
+    paper: str
+    task: str
+    seed: int
+    successes: int
+    episodes: int
+    env_steps: int
+    wall_time_s: float
+    git_commit: str | None
+    git_dirty: bool
+    lock_sha256: str | None
+
+    @property
+    def relative(self) -> Path:
+        """Where the cell belongs under the results folder."""
+        return Path(self.suite, self.submission, self.task, f"seed-{self.seed}.json")
+
+
+@dataclass(frozen=True)
+class TaskScore:
+    """One submission on one task: the episodes of every seed present, pooled."""
+
+    successes: int
+    episodes: int
+    seed_rates: tuple[float, ...]
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.episodes
+
+
+@dataclass(frozen=True)
+class Row:
+    """One submission in one suite."""
+
+    name: str
+    track: str
+    paper: str
+    tasks: dict[str, TaskScore]
+    cells: int
+    env_steps: float
+    wall_time_s: float
+
+    def complete(self, tasks: tuple[str, ...], n_seeds: int) -> bool:
+        return all(t in self.tasks and len(self.tasks[t].seed_rates) == n_seeds for t in tasks)
+
+
+@dataclass(frozen=True)
+class SuiteTable:
+    """Every submission's row in one suite, with the grid they are measured against."""
+
+    name: str
+    tasks: tuple[str, ...]
+    n_seeds: int
+    rows: list[Row]
+    cells: list[Cell]
+
+    @property
+    def expected(self) -> int:
+        return len(self.tasks) * self.n_seeds
+
+
+def _field(record: Any, dotted: str, path: Path) -> Any:
+    """``record["a"]["b"]`` for ``"a.b"``, or an error naming the file and the field."""
+    value = record
+    for key in dotted.split("."):
+        if not isinstance(value, dict) or key not in value:
+            raise ValueError(f"{path}: field '{dotted}' is missing")
+        value = value[key]
+    return value
+
+
+def load_cell(path: Path, results_dir: Path) -> Cell:
+    """Read one result file and check it against its place in the layout and against itself."""
+    try:
+        record = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON ({e})") from None
+    get = partial(_field, record, path=path)
+    if get("schema") != SCHEMA:
+        raise ValueError(f"{path}: field 'schema' is {get('schema')!r}, expected {SCHEMA!r}")
+    episodes = get("evaluation.episodes")
+    if not isinstance(episodes, list) or not episodes:
+        raise ValueError(f"{path}: field 'evaluation.episodes' is empty")
+    successes = sum(bool(_field(e, "success", path)) for e in episodes)
+    if not math.isclose(get("evaluation.success_rate"), successes / len(episodes), abs_tol=1e-9):
+        raise ValueError(f"{path}: field 'evaluation.success_rate' disagrees with 'evaluation.episodes'")
+    cell = Cell(
+        path=path,
+        suite=get("suite.name"),
+        suite_hash=get("suite.hash"),
+        suite_tasks=tuple(get("config.tasks")),
+        submission=get("submission.name"),
+        track=get("submission.track"),
+        paper=get("submission.paper"),
+        task=get("task"),
+        seed=int(get("seed")),
+        successes=successes,
+        episodes=len(episodes),
+        env_steps=int(get("env_steps")),
+        wall_time_s=float(get("wall_time_s.train")) + float(get("wall_time_s.eval")),
+        git_commit=get("provenance.git_commit"),
+        git_dirty=bool(get("provenance.git_dirty")),
+        lock_sha256=get("provenance.lock_sha256"),
+    )
+    if cell.track not in (*TRACKS, REFERENCE):
+        raise ValueError(f"{path}: field 'submission.track' is {cell.track!r}, not one of {[*TRACKS, REFERENCE]}")
+    if path.relative_to(results_dir) != cell.relative:
+        raise ValueError(f"{path}: the record says it belongs at {cell.relative}")
+    return cell
+
+
+def load_cells(results_dir: Path) -> list[Cell]:
+    if not results_dir.is_dir():
+        raise FileNotFoundError(f"{results_dir}: no such results directory")
+    return [load_cell(p, results_dir) for p in sorted(results_dir.glob("*/*/*/seed-*.json"))]
+
+
+def make_row(cells: list[Cell]) -> Row:
+    """One submission's cells (all from one suite) as a row."""
+    first = cells[0]
+    tracks = {c.track for c in cells}
+    if len(tracks) > 1:
+        where = f"suite '{first.suite}', submission '{first.submission}'"
+        raise ValueError(f"{where}: field 'submission.track' differs between cells: {sorted(tracks)}")
+    tasks = {}
+    for task in dict.fromkeys(c.task for c in cells):
+        mine = sorted((c for c in cells if c.task == task), key=lambda c: c.seed)
+        tasks[task] = TaskScore(
+            sum(c.successes for c in mine), sum(c.episodes for c in mine), tuple(c.successes / c.episodes for c in mine)
+        )
+    return Row(
+        name=first.submission,
+        track=first.track,
+        paper=first.paper,
+        tasks=tasks,
+        cells=len(cells),
+        env_steps=float(np.mean([c.env_steps for c in cells])),
+        wall_time_s=float(np.mean([c.wall_time_s for c in cells])),
+    )
+
+
+def make_suite(name: str, cells: list[Cell]) -> SuiteTable:
+    """The suite's tasks come from its config; the seeds expected are the most any (submission, task) has."""
+    tasks = tuple(dict.fromkeys([*cells[0].suite_tasks, *(c.task for c in cells)]))
+    n_seeds = max(Counter((c.submission, c.task) for c in cells).values())
+    names = dict.fromkeys(c.submission for c in cells)
+    rows = [make_row([c for c in cells if c.submission == n]) for n in names]
+    return SuiteTable(name, tasks, n_seeds, rows, cells)
+
+
+def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (Wilson 1927)."""
+    p, z2 = successes / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean over all runs and tasks: rliable's ``metrics.aggregate_iqm`` (scipy's 25% ``trim_mean``)
+    without scipy's per-call overhead, which dominates 2000 bootstrap replications of a small matrix."""
+    flat = np.sort(scores, axis=None)
+    cut = int(0.25 * flat.size)
+    return float(flat[cut : flat.size - cut].mean())
+
+
+def _iqm_and_mean(scores: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([iqm(scores), metrics.aggregate_mean(scores)])
+
+
+def aggregate(row: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """IQM and mean of the per-seed success rates (point, and 95% stratified bootstrap interval as [[lo], [hi]]).
+
+    rliable draws its resamples from numpy's global RNG; it is seeded for each row, so a row's interval does not
+    depend on which other submissions are in the table, and restored afterwards."""
+    from rliable import library as rly
+
+    scores = np.array([row.tasks[t].seed_rates for t in tasks]).T  # runs x tasks
+    state = np.random.get_state()
+    np.random.seed(BOOTSTRAP_SEED)
+    try:
+        points, intervals = rly.get_interval_estimates({row.name: scores}, _iqm_and_mean, reps=BOOTSTRAP_REPS)
+    finally:
+        np.random.set_state(state)
+    return points[row.name], intervals[row.name]
+
+
+def expert_normalised(row: Row, expert: Row | None, tasks: tuple[str, ...]) -> float | None:
+    """Mean over tasks of success / the expert's success; None where the expert has no result or 0 on a task."""
+    if expert is None or any(t not in expert.tasks or expert.tasks[t].rate == 0 for t in tasks):
+        return None
+    return float(np.mean([row.tasks[t].rate / expert.tasks[t].rate for t in tasks]))
+
+
+def _interval(point: float, lo: float, hi: float) -> str:
+    return f"{point:.2f} [{lo:.2f}, {hi:.2f}]"
+
+
+def _task_cell(score: TaskScore | None) -> str:
+    if score is None:
+        return MISSING
+    return f"{_interval(score.rate, *wilson_interval(score.successes, score.episodes))} ({len(score.seed_rates)})"
+
+
+def ranked(table: SuiteTable) -> list[tuple[Row, list[str]]]:
+    """Every row with its rendered aggregate columns, best IQM first; incomplete rows last, by name."""
+    expert = next((r for r in table.rows if r.name == EXPERT), None)
+    ranked = []
+    for row in table.rows:
+        if row.complete(table.tasks, table.n_seeds):
+            points, intervals = aggregate(row, table.tasks)
+            normalised = expert_normalised(row, expert, table.tasks)
+            columns = [_interval(points[i], *intervals[:, i]) for i in range(2)]
+            columns.append(MISSING if normalised is None else f"{normalised:.2f}")
+            ranked.append(((0, -points[0], row.name), row, columns))
+        else:
+            ranked.append(((1, 0.0, row.name), row, ["incomplete"] * 3))
+    return [(row, columns) for _, row, columns in sorted(ranked, key=lambda r: r[0])]
+
+
+def render_track(table: SuiteTable, ranking: list[tuple[Row, list[str]]], track: str) -> list[str]:
+    """The markdown table of one track: its own submissions and the reference rows, in ``ranking``'s order."""
+    header = ["submission", *(f"`{t}`" for t in table.tasks), "IQM", "mean", "÷ expert", "env steps", "wall-clock s"]
+    header.append("cells")
+    lines = [f"### Track `{track}`: {TRACKS[track]}", ""]
+    if not any(r.track == track for r in table.rows):
+        lines += [f"No `{track}` submission yet.", ""]
+    lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    for row, aggregates in ranking:
+        if row.track not in (track, REFERENCE):
+            continue
+        name = f"`{row.name}`" + (" *(reference)*" if row.track == REFERENCE else "")
+        tasks = [_task_cell(row.tasks.get(t)) for t in table.tasks]
+        usage = [f"{row.env_steps:,.0f}", f"{row.wall_time_s:,.1f}", f"{row.cells}/{table.expected}"]
+        lines.append("| " + " | ".join([name, *tasks, *aggregates, *usage]) + " |")
+    return [*lines, ""]
+
+
+def render_notes(table: SuiteTable) -> list[str]:
+    """How each column is computed, and each submission's paper."""
+    return [
+        f"- Per task: success rate over the evaluation episodes of every seed present, pooled, with a 95% Wilson "
+        f"score interval over those episodes; (n) is the number of seeds; {MISSING} is a task with no result.",
+        f"- **IQM** and **mean** of the per-seed success rates over all seeds and tasks, with 95% stratified "
+        f"bootstrap intervals (rliable, percentile method, {BOOTSTRAP_REPS} replications, numpy seed "
+        f"{BOOTSTRAP_SEED}); only for submissions with all {table.expected} cells ({len(table.tasks)} tasks x "
+        f"{table.n_seeds} seeds), otherwise *incomplete*.",
+        f"- **÷ expert**: per-task success divided by `{EXPERT}`'s, mean over tasks ({MISSING} where `{EXPERT}` has "
+        f"no result or 0 on a task).",
+        "- **env steps**: training environment steps per cell (evaluation steps do not count); **wall-clock s**: "
+        "train + evaluation seconds per cell; both are means over the cells present.",
+        "",
+        "Papers:",
+        *(f"- `{r.name}` ({r.track}): {r.paper}" for r in table.rows),
+        "",
+    ]
+
+
+def _counts(values: list[str]) -> str:
+    return ", ".join(f"`{v}` ({n} cells)" for v, n in sorted(Counter(values).items()))
+
+
+def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
+    """The code, lock and suite versions the cells were produced with, and how to re-run any of them."""
+    hashes = sorted({c.suite_hash for c in table.cells})
+    mixed = " (**results from different versions of the suite are mixed**)" if len(hashes) > 1 else ""
+    commits = _counts([(c.git_commit or "unknown")[:12] + (" dirty" if c.git_dirty else "") for c in table.cells])
+    locks = _counts([(c.lock_sha256 or "unknown")[:12] for c in table.cells])
+    verify = f"ifobench leaderboard verify {results_label}"
+    return [
+        f"Provenance: suite hash {', '.join(f'`{h}`' for h in hashes)}{mixed}; git commits {commits}; "
+        f"lock sha256 {locks}. Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
+        f"for example `{verify}/{table.cells[0].relative.as_posix()}`.",
+        "",
+    ]
+
+
+def render(tables: list[SuiteTable], results_label: str) -> str:
+    """The whole leaderboard: per suite, the ``ifo`` table, then the ``oracle`` table, then the notes."""
+    lines = ["# ifobench leaderboard", "", f"Written by `ifobench leaderboard build` from `{results_label}`.", ""]
+    if not tables:
+        lines += ["No results yet.", ""]
+    for table in tables:
+        lines += [f"## Suite `{table.name}`", ""]
+        ranking = ranked(table)
+        for track in TRACKS:
+            lines += render_track(table, ranking, track)
+        lines += render_notes(table) + render_provenance(table, results_label)
+    return "\n".join(lines)
+
+
+def _write_atomic(out: Path, text: str) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _label(results_dir: Path) -> str:
+    """The results folder as a reader would type it: relative to the repository when inside it."""
+    resolved = results_dir.resolve()
+    return resolved.relative_to(REPO_ROOT).as_posix() if resolved.is_relative_to(REPO_ROOT) else str(resolved)
+
+
+def build(results_dir: Path, out: Path) -> Path:
+    """Read every result under ``results_dir`` and write the markdown leaderboard to ``out`` (atomically)."""
+    results_dir = Path(results_dir)
+    cells = load_cells(results_dir)
+    suites = dict.fromkeys(c.suite for c in cells)
+    tables = [make_suite(s, [c for c in cells if c.suite == s]) for s in suites]
+    _write_atomic(Path(out), render(tables, _label(results_dir)))
+    return Path(out)

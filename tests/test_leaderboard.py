@@ -1,0 +1,183 @@
+"""``leaderboard build``: the tables hold the numbers a reader would compute by hand from the result files.
+
+The tiny case: suite ``tiny`` with tasks reach-v3 and push-v3, 5 evaluation episodes per cell, and successes per
+(task, seed) as below. ``bc`` has no push-v3 result at all.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ifobench.cli import build_parser
+from ifobench.leaderboard import aggregate, build, iqm, load_cells, make_suite, wilson_interval
+
+TASKS = ("reach-v3", "push-v3")
+EPISODES = 5
+SUCCESSES = {  # submission -> (track, {task: successes per seed})
+    "expert": ("reference", {"reach-v3": [5, 5], "push-v3": [4, 5]}),
+    "random": ("reference", {"reach-v3": [0, 0], "push-v3": [0, 0]}),
+    "gaifo": ("ifo", {"reach-v3": [3, 3], "push-v3": [2, 1]}),
+    "bc": ("oracle", {"reach-v3": [3, 4]}),
+}
+
+
+def _record(submission: str, track: str, task: str, seed: int, successes: int) -> dict:
+    """A result as the runner writes it (every field of ``ifobench-result/1``)."""
+    wins = [g < successes for g in range(EPISODES)]
+    episodes = [
+        {"goal": g, "success": w, "episode_return": 100.0 * w, "first_success_step": 40 if w else None}
+        for g, w in enumerate(wins)
+    ]
+    evaluation = {"goal_seed": 2027, "episodes": EPISODES, "horizon": 500, "checkpoints": 1, "checkpoint_episodes": 5}
+    demos = {"source": "scripted", "episodes": 2, "seed": 0, "action_noise": 0.0}
+    suite = {"name": "tiny", "version": 1, "description": "test", "tasks": list(TASKS), "seeds": [0, 1],
+             "demos": demos, "budget": 1000, "evaluation": evaluation}
+    summary = {"success_rate": np.mean(wins), "mean_return": 100.0 * np.mean(wins),
+               "median_steps_to_success": 40.0 if successes else None}
+    return {
+        "schema": "ifobench-result/1",
+        "suite": {"name": "tiny", "version": 1, "hash": "0123456789abcdef"},
+        "submission": {"name": submission, "track": track, "entry_point": "m:C", "paper": f"{submission} et al. 2020",
+                       "description": "test", "hyperparameters": {}, "folder": submission},
+        "task": task,
+        "seed": seed,
+        "evaluation": {"goal_seed": 2027, "horizon": 500, **summary, "episodes": episodes},
+        "curve": [{"env_steps": 1000, **summary}],
+        "env_steps": 0 if track == "reference" else 1000,
+        "budget": 1000,
+        "wall_time_s": {"train": 10.0, "eval": 2.5},
+        "dataset": {"recipe": {}, "sha256": "ab" * 32},
+        "checkpoint": {"path": f"leaderboard/checkpoints/tiny/{submission}/{task}/seed-{seed}", "policy_class": "m:P",
+                       "files": {}},
+        "config": suite,
+        "provenance": {"git_commit": "c0ffee" * 7, "git_dirty": False, "lock_sha256": "10c4" * 16, "versions": {}},
+    }
+
+
+def _write_results(root: Path) -> Path:
+    for submission, (track, per_task) in SUCCESSES.items():
+        for task, per_seed in per_task.items():
+            for seed, successes in enumerate(per_seed):
+                path = root / "tiny" / submission / task / f"seed-{seed}.json"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(json.dumps(_record(submission, track, task, seed, successes)))
+    return root
+
+
+@pytest.fixture(scope="module")
+def readme(tmp_path_factory) -> str:
+    results = _write_results(tmp_path_factory.mktemp("results"))
+    out = tmp_path_factory.mktemp("board") / "README.md"
+    assert build(results, out) == out
+    assert [p.name for p in out.parent.iterdir()] == ["README.md"]  # no temporary file left
+    return out.read_text()
+
+
+def _table(readme: str, track: str) -> dict[str, list[str]]:
+    """The rows of one track's table, by submission name, as lists of cells."""
+    section = readme.split(f"### Track `{track}`")[1].split("\n\n")[1]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in section.splitlines()[2:]]
+    return {row[0].split("`")[1]: row[1:] for row in rows}
+
+
+def test_wilson_interval_by_hand():
+    # 7/10: centre (0.7 + 1.96^2/20) / (1 + 1.96^2/10) = 0.6445, half-width 0.2477
+    lo, hi = wilson_interval(7, 10)
+    assert lo == pytest.approx(0.3968, abs=1e-4) and hi == pytest.approx(0.8922, abs=1e-4)
+    assert wilson_interval(0, 10) == (0.0, pytest.approx(0.2775, abs=1e-4))
+
+
+def test_tracks_are_separated_with_reference_rows_in_both(readme):
+    assert readme.index("### Track `ifo`") < readme.index("### Track `oracle`")
+    assert list(_table(readme, "ifo")) == ["expert", "gaifo", "random"]  # ranked by IQM
+    assert list(_table(readme, "oracle")) == ["expert", "random", "bc"]  # bc is incomplete, so last
+
+
+def test_per_task_success_with_interval_and_seeds(readme):
+    ifo, oracle = _table(readme, "ifo"), _table(readme, "oracle")
+    # gaifo reach: 3 + 3 of 10 episodes; push: 2 + 1 of 10
+    assert ifo["gaifo"][:2] == ["0.60 [0.31, 0.83] (2)", "0.30 [0.11, 0.60] (2)"]
+    assert ifo["expert"][:2] == ["1.00 [0.72, 1.00] (2)", "0.90 [0.60, 0.98] (2)"]
+    assert ifo["random"][:2] == ["0.00 [0.00, 0.28] (2)"] * 2
+    assert oracle["bc"][:2] == ["0.70 [0.40, 0.89] (2)", "–"]
+    assert oracle["bc"][-1] == "2/4" and ifo["gaifo"][-1] == "4/4"
+
+
+def test_aggregates_and_expert_normalisation(readme):
+    ifo, oracle = _table(readme, "ifo"), _table(readme, "oracle")
+    # gaifo per-seed rates [0.6, 0.6, 0.4, 0.2]: IQM = mean(0.4, 0.6) = 0.5, mean = 0.45
+    # divided by the expert: (0.6 / 1.0 + 0.3 / 0.9) / 2 = 0.4667
+    iqm_cell, mean_cell, normalised = ifo["gaifo"][2:5]
+    assert iqm_cell.startswith("0.50 [") and mean_cell.startswith("0.45 [") and normalised == "0.47"
+    # expert rates [1, 1, 0.8, 1]: a resample with push-v3 = [0.8, 0.8] (probability 1/4) has IQM 0.9, mean 0.9
+    assert ifo["expert"][2:5] == ["1.00 [0.90, 1.00]", "0.95 [0.90, 1.00]", "1.00"]
+    assert ifo["random"][2:5] == ["0.00 [0.00, 0.00]", "0.00 [0.00, 0.00]", "0.00"]
+    assert oracle["bc"][2:5] == ["incomplete"] * 3
+    assert ifo["gaifo"][5:7] == ["1,000", "12.5"] and ifo["expert"][5] == "0"
+
+
+def test_bootstrap_interval_is_rliables_and_reproducible(tmp_path):
+    from rliable import library as rly, metrics
+
+    table = make_suite("tiny", load_cells(_write_results(tmp_path)))
+    gaifo = next(r for r in table.rows if r.name == "gaifo")
+    points, intervals = aggregate(gaifo, table.tasks)
+    np.random.seed(0)
+    scores = np.array([[0.6, 0.4], [0.6, 0.2]])
+    func = lambda s: np.array([metrics.aggregate_iqm(s), metrics.aggregate_mean(s)])  # noqa: E731
+    expected_points, expected = rly.get_interval_estimates({"x": scores}, func, reps=2000)
+    assert np.allclose(points, expected_points["x"]) and np.allclose(intervals, expected["x"])
+    assert np.allclose(aggregate(gaifo, table.tasks)[1], intervals)
+
+
+def test_iqm_matches_rliable():
+    from rliable import metrics
+
+    rng = np.random.default_rng(0)
+    for shape in [(1, 1), (3, 5), (2, 7), (5, 10)]:
+        scores = rng.random(shape)
+        assert iqm(scores) == pytest.approx(metrics.aggregate_iqm(scores))
+
+
+def test_notes_and_provenance(readme):
+    assert "Wilson score interval" in readme and "stratified bootstrap" in readme
+    assert "- `bc` (oracle): bc et al. 2020" in readme
+    assert "`c0ffeec0ffee` (14 cells)" in readme and "`10c410c410c4` (14 cells)" in readme
+    assert "ifobench leaderboard verify" in readme and "/tiny/bc/reach-v3/seed-0.json`" in readme
+
+
+def test_cli_builds_the_same_table(tmp_path, readme):
+    out = tmp_path / "README.md"
+    results = _write_results(tmp_path / "r")
+    args = build_parser().parse_args(["leaderboard", "build", "--results", str(results), "--out", str(out)])
+    assert args.func(args) == 0  # not cli.main, which imports torch for its error types
+    assert _table(out.read_text(), "ifo") == _table(readme, "ifo")
+
+
+def test_bad_result_is_named(tmp_path):
+    results = _write_results(tmp_path / "r")
+    bad = results / "tiny" / "gaifo" / "push-v3" / "seed-1.json"
+    record = json.loads(bad.read_text())
+    del record["wall_time_s"]["eval"]
+    bad.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match="field 'wall_time_s.eval' is missing") as error:
+        build(results, tmp_path / "README.md")
+    assert str(error.value).startswith(str(bad))
+    assert not (tmp_path / "README.md").exists()
+
+
+def test_misfiled_result_is_named(tmp_path):
+    results = _write_results(tmp_path / "r")
+    moved = results / "tiny" / "gaifo" / "push-v3" / "seed-7.json"
+    (results / "tiny" / "gaifo" / "push-v3" / "seed-1.json").rename(moved)
+    with pytest.raises(ValueError, match="seed-7.json: the record says it belongs at tiny/gaifo/push-v3/seed-1.json"):
+        build(results, tmp_path / "README.md")
+
+
+def test_no_results_yet(tmp_path):
+    (tmp_path / "results").mkdir()
+    assert "No results yet." in build(tmp_path / "results", tmp_path / "README.md").read_text()
