@@ -24,8 +24,8 @@ class RewardModel(Protocol):
 
     - ``update(batch, step) -> dict[str, float]``: train the reward (a discriminator, an energy) on the policy's
       samples; called once per gradient step before ``reward``; returned numbers are logged.
-    - ``bind(agent)``: called once before training, for rewards that need the policy (AIRL's ``log pi(a|s)``,
-      via ``agent.log_prob``).
+    - ``bind(agent, replay)``: called once before training, for rewards that need the policy (AIRL's
+      ``log pi(a|s)``, via ``agent.log_prob``) or the replay (windows of past states).
     - ``uses_env_reward: bool``: store the environment's reward as ``batch["env_reward"]``.
     """
 
@@ -61,8 +61,8 @@ class EnvReward:
         return batch["env_reward"][:, 0]
 
 
-def bind(reward_model: RewardModel, agent: SACAgent) -> None:
-    """Give the reward model the agent if it asks for it."""
+def bind(reward_model: RewardModel, agent: SACAgent, replay: ReplayBuffer) -> None:
+    """Give the reward model the agent and the replay if it asks for them."""
     hook = getattr(reward_model, "bind", None)
     if hook is not None:
-        hook(agent)
+        hook(agent, replay)

@@ -74,16 +74,22 @@ class EnsembleLinear(nn.Module):
 
 
 class TwinCritic(nn.Module):
-    """Clipped double-Q critics (Fujimoto et al. 2018) as one ensemble: ``Q(s, a) -> [n, B]``."""
+    """Clipped double-Q critics (Fujimoto et al. 2018) as one ensemble: ``Q(s, a) -> [n, B]``.
+
+    The scalar output layer is a multiply-and-sum: a batched GEMM with one output column is slow on CPU.
+    """
 
     def __init__(self, in_dim: int, hidden: tuple[int, ...], n: int = 2):
         super().__init__()
         self.n = n
-        dims = (in_dim, *hidden, 1)
+        dims = (in_dim, *hidden)
         self.layers = nn.ModuleList(EnsembleLinear(n, i, o) for i, o in zip(dims[:-1], dims[1:]))
+        head = EnsembleLinear(n, dims[-1], 1)
+        self.head_weight = nn.Parameter(head.weight.detach().transpose(1, 2).contiguous())
+        self.head_bias = nn.Parameter(head.bias.detach().view(n, 1))
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         h = torch.cat([x, action], dim=-1).expand(self.n, -1, -1)
-        for layer in self.layers[:-1]:
+        for layer in self.layers:
             h = F.relu(layer(h))
-        return self.layers[-1](h).squeeze(-1)
+        return (h * self.head_weight).sum(-1) + self.head_bias

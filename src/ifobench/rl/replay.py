@@ -79,10 +79,16 @@ class ReplayBuffer:
     def state(self) -> dict[str, torch.Tensor]:
         """Filled rows and counters, for a checkpoint."""
         out = {f"replay.{name}": value[: self.size].clone() for name, value in self.fields.items()}
-        out["replay.counters"] = torch.tensor([self.size, self.ptr, self.episode, self.episode_start, self.episode_steps])
+        out["replay.counters"] = torch.tensor(
+            [self.capacity, self.size, self.ptr, self.episode, self.episode_start, self.episode_steps]
+        )
         return out
 
     def load(self, state: dict[str, torch.Tensor]) -> None:
-        self.size, self.ptr, self.episode, self.episode_start, self.episode_steps = state["replay.counters"].tolist()
+        capacity, self.size, self.ptr, self.episode, self.episode_start, self.episode_steps = state[
+            "replay.counters"
+        ].tolist()
+        if capacity != self.capacity:
+            raise ValueError(f"checkpoint replay capacity {capacity} differs from this buffer's {self.capacity}")
         for name, value in self.fields.items():
             value[: self.size] = state[f"replay.{name}"]

@@ -47,7 +47,7 @@ class SACConfig:
     learning_starts: int = 1000
     """env steps with uniform random actions before the first gradient step"""
     buffer_size: int = 1_000_000
-    """replay capacity (capped at the step budget)"""
+    """replay capacity in transitions (memory is only touched as it fills)"""
     init_alpha: float = 1.0
     """initial entropy temperature"""
     target_entropy: float | None = None
@@ -75,7 +75,7 @@ class SACAgent:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.full((1,), math.log(config.init_alpha), requires_grad=True)
         self.target_entropy = -float(act_dim) if config.target_entropy is None else config.target_entropy
-        adam = dict(lr=config.lr, foreach=True)
+        adam = dict(lr=config.lr, fused=True)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), **adam)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), **adam)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], **adam)
@@ -247,7 +247,7 @@ def train_sac(
     extra = {"z": cond_dim} if cond_dim else {}
     if uses_env_reward:
         extra["env_reward"] = 1
-    replay = ReplayBuffer(min(config.buffer_size, budget), obs_dim, act_dim, extra)
+    replay = ReplayBuffer(config.buffer_size, obs_dim, act_dim, extra)
     step, last_checkpoint = 0, 0
     directory = Path(checkpoint_dir) if checkpoint_dir is not None else None
     if directory is not None and (directory / "meta.json").exists():
@@ -258,7 +258,7 @@ def train_sac(
         if replay.episode_steps:
             replay.end_episode()
             agent.norm.freeze()
-    bind(reward_model, agent)
+    bind(reward_model, agent, replay)
     update_reward = getattr(reward_model, "update", None)
 
     metrics: dict[str, torch.Tensor] = {}

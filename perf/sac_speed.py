@@ -1,0 +1,65 @@
+"""Env steps per second of Stable-Baselines3's SAC and ifobench's SAC core at identical settings, side by side.
+
+Settings: reach-v3 with Meta-World's dense reward, random goal per episode, 256x256 MLPs, batch 256, one gradient
+step per env step, the given torch thread count. Only the steps after ``learning_starts`` are timed (those are the
+ones with updates). Runs alternate (SB3, ours, SB3, ours, ...) so that load from other processes hits both alike.
+
+    .venv/bin/python perf/sac_speed.py --steps 3000 --learning-starts 1000 --repeats 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from ifobench.rl import EnvReward, SACConfig, train_sac
+from ifobench.rl.goals import RandomGoalTask
+
+
+def ours(steps: int, learning_starts: int, threads: int, seed: int) -> float:
+    env = RandomGoalTask("reach-v3", goal_seed=0, seed=seed)
+    stamps: dict[int, float] = {}
+    config = SACConfig(learning_starts=learning_starts, log_every=learning_starts, num_threads=threads)
+    train_sac(env, EnvReward(), learning_starts + steps, seed, config, lambda step, m, p: stamps.setdefault(step, time.perf_counter()))
+    end = time.perf_counter()
+    return steps / (end - stamps[learning_starts])
+
+
+def sb3(steps: int, learning_starts: int, threads: int, seed: int) -> float:
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Clock(BaseCallback):
+        start = 0.0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps == learning_starts:
+                self.start = time.perf_counter()
+            return True
+
+    torch.set_num_threads(threads)
+    env = RandomGoalTask("reach-v3", goal_seed=0, seed=seed)
+    model = SAC("MlpPolicy", env, learning_starts=learning_starts, batch_size=256, train_freq=1, gradient_steps=1,
+                buffer_size=learning_starts + steps, device="cpu", seed=seed)
+    clock = Clock()
+    model.learn(learning_starts + steps, callback=clock)
+    return steps / (time.perf_counter() - clock.start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000, help="timed env steps (each with one gradient step)")
+    parser.add_argument("--learning-starts", type=int, default=1000, help="untimed random-action steps first")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--repeats", type=int, default=1, help="alternating SB3/ours pairs")
+    args = parser.parse_args()
+    for r in range(args.repeats):
+        a = sb3(args.steps, args.learning_starts, args.threads, r)
+        b = ours(args.steps, args.learning_starts, args.threads, r)
+        print(f"run {r}: SB3 {a:6.1f} steps/s | ifobench {b:6.1f} steps/s | ratio {b / a:4.2f}x", flush=True)
+
+
+if __name__ == "__main__":
+    main()

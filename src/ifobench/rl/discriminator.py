@@ -1,0 +1,219 @@
+"""Adversarial reward machinery shared by GAIL, GAIfO, AIRL and AMP: features, discriminator, losses, rewards.
+
+Convention: the discriminator's output ``D`` is the probability that a sample comes from the *expert*
+(``D = sigmoid(logit)``), so every reward below increases as the policy looks more like the expert.
+
+- GAIL (Ho & Ermon 2016) on (s, a), GAIfO (Torabi et al. 2018) on (s, s') or windows of k states:
+  loss  -E_E[log D] - E_pi[log(1 - D)],  reward  -log(1 - D) = softplus(logit).
+- AIRL (Fu et al. 2018): f(s, s') = g(s) + gamma h(s') - h(s),  D = exp(f) / (exp(f) + pi(a|s)), so
+  logit(D) = f - log pi(a|s); same loss on that logit; reward  log D - log(1 - D) = f - log pi(a|s).
+  (Meta-World never terminates, so h(s') is never masked.)
+- AMP (Peng et al. 2021): least-squares loss  E_E[(D - 1)^2] + E_pi[(D + 1)^2]  on the raw output D;
+  reward  max(0, 1 - 0.25 (D - 1)^2)  in [0, 1].
+- Gradient penalty  w/2 E[|grad_x D(x)|^2]  on expert samples (AMP) or on expert/policy interpolates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from ifobench.rl.networks import mlp
+from ifobench.rl.replay import Batch, ReplayBuffer
+
+if TYPE_CHECKING:
+    from ifobench.rl.sac import SACAgent
+
+Trajectory = dict[str, torch.Tensor]
+"""One expert episode: ``obs[T+1, obs_dim]`` and, for (s, a) features, ``act[T, act_dim]``."""
+
+
+@dataclass
+class DiscriminatorConfig:
+    """Hyperparameters of an adversarial reward."""
+
+    loss: Literal["bce", "lsq", "airl"] = "bce"
+    """bce: GAIL/GAIfO; lsq: AMP's least squares with targets +1/-1; airl: AIRL's structured discriminator"""
+    features: Literal["sa", "ss", "window"] = "ss"
+    """discriminator input: (s, a), (s, s'), or a window of ``window`` consecutive states ending at s'"""
+    window: int = 2
+    """states per window for ``features="window"``"""
+    hidden: tuple[int, ...] = (256, 256)
+    """hidden layer sizes of the discriminator MLP(s)"""
+    lr: float = 3e-4
+    """Adam learning rate"""
+    update_every: int = 1
+    """env steps between discriminator steps"""
+    grad_penalty: float = 10.0
+    """weight w of the gradient penalty w/2 E|grad D|^2 (0 disables it)"""
+    penalty_on: Literal["expert", "interpolate"] = "expert"
+    """where the gradient penalty is taken"""
+    gamma: float = 0.99
+    """AIRL's discount in f = g(s) + gamma h(s') - h(s)"""
+
+
+def window_rows(replay: ReplayBuffer, index: torch.Tensor, k: int) -> torch.Tensor:
+    """Rows ``[B, k-1]`` holding s_{t-k+2}, ..., s_t of each sampled row, repeating the episode's first state
+    where the window reaches before it."""
+    back = torch.arange(k - 2, -1, -1)
+    steps = torch.minimum(back[None, :], replay.fields["t"][index][:, None])
+    return (index[:, None] - steps) % replay.capacity
+
+
+class Features:
+    """Builds discriminator inputs the same way from expert trajectories and from sampled policy batches."""
+
+    def __init__(self, kind: str, obs_dim: int, act_dim: int, window: int = 2):
+        if kind == "window" and window < 2:
+            raise ValueError("a window holds at least 2 states")
+        self.kind, self.window = kind, window if kind == "window" else 2
+        self.dim = obs_dim + act_dim if kind == "sa" else self.window * obs_dim
+
+    def from_batch(self, batch: Batch, replay: ReplayBuffer | None = None) -> torch.Tensor:
+        if self.kind == "sa":
+            return torch.cat([batch["obs"], batch["act"]], dim=-1)
+        if self.kind == "ss":
+            return torch.cat([batch["obs"], batch["next_obs"]], dim=-1)
+        past = replay.fields["obs"][window_rows(replay, batch["index"], self.window)]
+        return torch.cat([past.flatten(1), batch["next_obs"]], dim=-1)
+
+    def from_trajectory(self, trajectory: Trajectory) -> torch.Tensor:
+        obs = trajectory["obs"].float()
+        if self.kind == "sa":
+            return torch.cat([obs[:-1], trajectory["act"].float()], dim=-1)
+        t = torch.arange(len(obs) - 1)
+        rows = (t[:, None] + 1 - torch.arange(self.window - 1, -1, -1)[None, :]).clamp(min=0)
+        return obs[rows].flatten(1)
+
+
+class Normalized(nn.Module):
+    """An MLP ``R^d -> R`` on inputs standardised by fixed (expert) statistics."""
+
+    def __init__(self, mean: torch.Tensor, std: torch.Tensor, hidden: tuple[int, ...]):
+        super().__init__()
+        self.register_buffer("mean", mean)
+        self.register_buffer("std", std)
+        self.net = mlp(len(mean), hidden, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net((x - self.mean) / self.std).squeeze(-1)
+
+
+class AIRLShaped(nn.Module):
+    """AIRL's f(s, s') = g(s) + gamma h(s') - h(s) on (s, s') features."""
+
+    def __init__(self, mean: torch.Tensor, std: torch.Tensor, hidden: tuple[int, ...], gamma: float):
+        super().__init__()
+        d = len(mean) // 2
+        self.d, self.gamma = d, gamma
+        self.g = Normalized(mean[:d], std[:d], hidden)
+        self.h = Normalized(mean[:d], std[:d], hidden)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        s, s_next = x[..., : self.d], x[..., self.d :]
+        return self.g(s) + self.gamma * self.h(s_next) - self.h(s)
+
+
+def bce_loss(expert_logit: torch.Tensor, policy_logit: torch.Tensor) -> torch.Tensor:
+    """-E_E[log D] - E_pi[log(1 - D)] with D = sigmoid(logit)."""
+    return F.softplus(-expert_logit).mean() + F.softplus(policy_logit).mean()
+
+
+def lsq_loss(expert_out: torch.Tensor, policy_out: torch.Tensor) -> torch.Tensor:
+    """AMP's least-squares loss E_E[(D - 1)^2] + E_pi[(D + 1)^2]."""
+    return (expert_out - 1.0).square().mean() + (policy_out + 1.0).square().mean()
+
+
+def gradient_penalty(fn: nn.Module, x: torch.Tensor) -> torch.Tensor:
+    """E[|grad_x fn(x)|^2]: zero exactly when fn is flat around the samples."""
+    x = x.detach().requires_grad_(True)
+    (grad,) = torch.autograd.grad(fn(x).sum(), x, create_graph=True)
+    return grad.square().sum(-1).mean()
+
+
+def gail_reward(logit: torch.Tensor) -> torch.Tensor:
+    """-log(1 - D) = softplus(logit)."""
+    return F.softplus(logit)
+
+
+def airl_reward(f: torch.Tensor, log_pi: torch.Tensor) -> torch.Tensor:
+    """log D - log(1 - D) = f - log pi(a|s)."""
+    return f - log_pi
+
+
+def amp_reward(d: torch.Tensor) -> torch.Tensor:
+    """max(0, 1 - 0.25 (D - 1)^2), in [0, 1]."""
+    return (1.0 - 0.25 * (d - 1.0).square()).clamp(min=0.0)
+
+
+class AdversarialReward:
+    """A ``RewardModel`` for the SAC loop: one discriminator step on (expert, policy) samples per
+    ``update_every`` env steps, and the configured reward of the sampled batch."""
+
+    def __init__(self, config: DiscriminatorConfig, expert: list[Trajectory], obs_dim: int, act_dim: int, seed: int = 0):
+        if config.loss == "airl" and config.features != "ss":
+            raise ValueError("AIRL's discriminator is built on (s, s') features")
+        self.config = config
+        self.features = Features(config.features, obs_dim, act_dim, config.window)
+        self.expert = torch.cat([self.features.from_trajectory(t) for t in expert])
+        self.expert_act = torch.cat([t["act"].float() for t in expert]) if config.loss == "airl" else None
+        mean, std = self.expert.mean(0), self.expert.std(0).clamp(min=1e-3)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            if config.loss == "airl":
+                self.net: nn.Module = AIRLShaped(mean, std, config.hidden, config.gamma)
+            else:
+                self.net = Normalized(mean, std, config.hidden)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.agent: SACAgent | None = None
+        self.replay: ReplayBuffer | None = None
+
+    def bind(self, agent: SACAgent, replay: ReplayBuffer) -> None:
+        self.agent, self.replay = agent, replay
+
+    def _log_pi(self, obs: torch.Tensor, act: torch.Tensor, z: torch.Tensor | None = None) -> torch.Tensor:
+        with torch.no_grad():
+            return self.agent.log_prob(obs, act, z)
+
+    def update(self, batch: Batch, step: int) -> dict[str, float]:
+        """One discriminator step: expert rows (as many as the policy batch) against the policy batch."""
+        if step % self.config.update_every:
+            return {}
+        c = self.config
+        policy_x = self.features.from_batch(batch, self.replay)
+        rows = torch.randint(len(self.expert), (len(policy_x),), generator=self.generator)
+        expert_x = self.expert[rows]
+        expert_out, policy_out = self.net(expert_x), self.net(policy_x)
+        if c.loss == "lsq":
+            loss = lsq_loss(expert_out, policy_out)
+        elif c.loss == "airl":
+            d = self.features.dim // 2
+            expert_logit = expert_out - self._log_pi(expert_x[:, :d], self.expert_act[rows])
+            loss = bce_loss(expert_logit, policy_out - self._log_pi(batch["obs"], batch["act"], batch.get("z")))
+        else:
+            loss = bce_loss(expert_out, policy_out)
+        penalty = torch.zeros(())
+        if c.grad_penalty > 0:
+            at = expert_x
+            if c.penalty_on == "interpolate":
+                mix = torch.rand(len(policy_x), 1, generator=self.generator)
+                at = mix * expert_x + (1 - mix) * policy_x
+            penalty = gradient_penalty(self.net, at)
+        self.optimizer.zero_grad(set_to_none=True)
+        (loss + 0.5 * c.grad_penalty * penalty).backward()
+        self.optimizer.step()
+        return {"disc_loss": float(loss.detach()), "grad_penalty": float(penalty.detach())}
+
+    def reward(self, batch: Batch) -> torch.Tensor:
+        x = self.features.from_batch(batch, self.replay)
+        out = self.net(x)
+        if self.config.loss == "lsq":
+            return amp_reward(out)
+        if self.config.loss == "airl":
+            return airl_reward(out, self._log_pi(batch["obs"], batch["act"], batch.get("z")))
+        return gail_reward(out)

@@ -1,0 +1,126 @@
+"""The adversarial reward machinery on small synthetic data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from ifobench.rl import ReplayBuffer, SACAgent, SACConfig
+from ifobench.rl.discriminator import (
+    AdversarialReward,
+    DiscriminatorConfig,
+    Features,
+    amp_reward,
+    gail_reward,
+    gradient_penalty,
+)
+
+torch.set_num_threads(1)  # the 2 shared cores: one thread keeps these small tests fast under load
+
+OBS, ACT = 3, 2
+
+
+def gaussian_trajectories(mean: float, n: int, length: int, seed: int) -> list[dict[str, torch.Tensor]]:
+    g = torch.Generator().manual_seed(seed)
+    return [
+        {"obs": mean + 0.5 * torch.randn(length + 1, OBS, generator=g), "act": torch.rand(length, ACT, generator=g) * 2 - 1}
+        for _ in range(n)
+    ]
+
+
+def filled_replay(trajectories: list[dict[str, torch.Tensor]]) -> ReplayBuffer:
+    replay = ReplayBuffer(1000, OBS, ACT)
+    for trajectory in trajectories:
+        obs, act = trajectory["obs"].numpy(), trajectory["act"].numpy()
+        for t in range(len(act)):
+            replay.add(obs[t], act[t], obs[t + 1], False)
+        replay.end_episode()
+    return replay
+
+
+def all_rows(replay: ReplayBuffer) -> dict[str, torch.Tensor]:
+    index = torch.arange(replay.size)
+    batch = {name: value[index] for name, value in replay.fields.items()}
+    batch["index"] = index
+    return batch
+
+
+@pytest.mark.parametrize("loss", ["bce", "lsq"])
+def test_discriminator_separates_two_gaussians(loss: str):
+    expert = gaussian_trajectories(1.0, 4, 50, seed=0)
+    replay = filled_replay(gaussian_trajectories(-1.0, 4, 50, seed=1))
+    reward = AdversarialReward(DiscriminatorConfig(loss=loss, hidden=(32, 32), lr=1e-3), expert, OBS, ACT)
+    reward.bind(None, replay)
+    g = torch.Generator().manual_seed(0)
+    for step in range(150):
+        reward.update(replay.sample(64, g), step)
+    expert_batch = all_rows(filled_replay(gaussian_trajectories(1.0, 2, 50, seed=2)))
+    policy_batch = all_rows(replay)
+    with torch.no_grad():
+        expert_r, policy_r = reward.reward(expert_batch), reward.reward(policy_batch)
+        expert_out, policy_out = (reward.net(reward.features.from_batch(b)) for b in (expert_batch, policy_batch))
+    assert (expert_out > 0).float().mean() > 0.95 and (policy_out < 0).float().mean() > 0.95
+    assert expert_r.mean() > policy_r.mean() + 0.5
+
+
+def test_amp_reward_lies_in_unit_interval():
+    d = torch.linspace(-50, 50, 10001)
+    r = amp_reward(d)
+    assert r.min() >= 0.0 and r.max() <= 1.0
+    assert amp_reward(torch.tensor(1.0)) == 1.0 and amp_reward(torch.tensor(-1.0)) == 0.0
+
+
+def test_gail_reward_is_minus_log_one_minus_d():
+    logit = torch.linspace(-8, 8, 101, dtype=torch.float64)
+    torch.testing.assert_close(gail_reward(logit), -torch.log(1 - torch.sigmoid(logit)))
+
+
+def test_airl_reward_is_f_minus_log_pi():
+    expert = gaussian_trajectories(0.5, 2, 20, seed=3)
+    replay = filled_replay(gaussian_trajectories(0.0, 2, 20, seed=4))
+    agent = SACAgent(OBS, ACT, SACConfig(hidden=(16, 16)), seed=0)
+    reward = AdversarialReward(DiscriminatorConfig(loss="airl", hidden=(16, 16)), expert, OBS, ACT)
+    reward.bind(agent, replay)
+    batch = all_rows(replay)
+    with torch.no_grad():
+        r = reward.reward(batch).double()
+        f = reward.net(torch.cat([batch["obs"], batch["next_obs"]], -1)).double()
+        log_pi = agent.log_prob(batch["obs"], batch["act"]).double()
+        net = reward.net
+        shaped = net.g(batch["obs"]) + net.gamma * net.h(batch["next_obs"]) - net.h(batch["obs"])
+    d = f.exp() / (f.exp() + log_pi.exp())
+    torch.testing.assert_close(r, torch.log(d) - torch.log(1 - d))
+    torch.testing.assert_close(r, f - log_pi)
+    torch.testing.assert_close(f.float(), shaped)
+
+
+class Constant(nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return 0.0 * x.sum(-1) + 3.0
+
+
+def test_gradient_penalty_zero_for_constant_positive_otherwise():
+    x = torch.randn(64, 5)
+    assert gradient_penalty(Constant(), x) == 0.0
+    linear = nn.Linear(5, 1)
+    penalty = gradient_penalty(lambda v: linear(v).squeeze(-1), x)
+    torch.testing.assert_close(penalty, linear.weight.square().sum())
+    assert penalty > 0
+
+
+@pytest.mark.parametrize("kind,window", [("sa", 2), ("ss", 2), ("window", 4)])
+def test_features_match_between_trajectories_and_replay(kind: str, window: int):
+    trajectories = gaussian_trajectories(0.0, 3, 7, seed=5)
+    features = Features(kind, OBS, ACT, window)
+    replay = filled_replay(trajectories)
+    from_replay = features.from_batch(all_rows(replay), replay)
+    torch.testing.assert_close(from_replay, torch.cat([features.from_trajectory(t) for t in trajectories]))
+    assert from_replay.shape[1] == features.dim
+
+
+def test_window_repeats_first_state_at_episode_start():
+    trajectory = {"obs": torch.arange(5.0)[:, None].repeat(1, OBS)}
+    rows = Features("window", OBS, ACT, window=3).from_trajectory(trajectory)[:, ::OBS]
+    np.testing.assert_array_equal(rows.numpy(), [[0, 0, 1], [0, 1, 2], [1, 2, 3], [2, 3, 4]])

@@ -1,0 +1,112 @@
+"""The SAC core: shapes, determinism, checkpoints, the step budget, and that the method's reward is optimised."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ifobench.rl import Batch, EnvReward, ReplayBuffer, SACConfig, SACPolicy, train_sac
+from ifobench.rl.goals import RandomGoalTask
+
+torch.set_num_threads(1)  # the 2 shared cores: one thread keeps these small tests fast under load
+
+TINY = SACConfig(hidden=(32, 32), batch_size=32, learning_starts=50, buffer_size=5000, num_threads=1)
+
+
+class PointEnv(gym.Env):
+    """A 2-d point moved by its action, 20 steps an episode. Its own reward pays for going *away* from the
+    origin, so a policy that heads to the origin follows the reward model, not the environment."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float64)
+    action_space = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+    def __init__(self, budget: int | None = None):
+        self.budget = budget
+        self.steps = 0
+        self.pos = np.zeros(2)
+        self.t = 0
+
+    def reset(self, *, seed=None, options=None):
+        self.pos, self.t = np.array([0.6, -0.6]), 0
+        return self.pos.copy(), {}
+
+    def step(self, action):
+        self.steps += 1
+        if self.budget is not None and self.steps > self.budget:
+            raise RuntimeError("step budget exceeded")
+        self.pos = np.clip(self.pos + 0.1 * np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        self.t += 1
+        return self.pos.copy(), float(np.linalg.norm(self.pos)), False, self.t >= 20, {}
+
+
+class ToOrigin:
+    """Reward ``-|s'|``; checks it never sees the environment's reward."""
+
+    def reward(self, batch: Batch) -> torch.Tensor:
+        assert "env_reward" not in batch
+        return -batch["next_obs"].norm(dim=-1)
+
+
+def test_policy_shapes_and_determinism():
+    policy = train_sac(PointEnv(), ToOrigin(), 60, seed=0, config=TINY)
+    obs = np.random.default_rng(0).uniform(-1, 1, (7, 2))
+    a = policy.act(obs)
+    assert a.shape == (7, 2) and a.dtype == np.float32
+    assert np.all(np.abs(a) <= 1.0)
+    np.testing.assert_array_equal(a, policy.act(obs))
+
+
+def test_budget_is_never_exceeded():
+    env = PointEnv(budget=137)
+    train_sac(env, ToOrigin(), 137, seed=0, config=TINY)
+    assert env.steps == 137
+
+
+def test_policy_save_load_is_bit_exact(tmp_path: Path):
+    policy = train_sac(PointEnv(), ToOrigin(), 80, seed=1, config=TINY)
+    policy.save(tmp_path / "policy")
+    loaded = SACPolicy.load(tmp_path / "policy")
+    obs = np.random.default_rng(1).uniform(-1, 1, (5, 2))
+    np.testing.assert_array_equal(policy.act(obs), loaded.act(obs))
+    assert {p.name for p in (tmp_path / "policy").iterdir()} == {"tensors.safetensors", "meta.json"}
+
+
+def test_resume_continues_identically(tmp_path: Path):
+    first = tmp_path / "run"
+    train_sac(PointEnv(), ToOrigin(), 100, seed=2, config=TINY, checkpoint_dir=first)
+    resumed = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY, checkpoint_dir=first)
+    straight = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY)
+    obs = np.random.default_rng(2).uniform(-1, 1, (9, 2))
+    np.testing.assert_array_equal(resumed.act(obs), straight.act(obs))
+
+
+def test_reward_model_is_what_is_optimised():
+    policy = train_sac(PointEnv(), ToOrigin(), 1500, seed=0, config=SACConfig(
+        hidden=(64, 64), batch_size=64, learning_starts=200, buffer_size=5000, num_threads=1))
+    env = PointEnv()
+    obs, _ = env.reset()
+    for _ in range(20):
+        obs, *_ = env.step(policy.act(obs[None])[0])
+    assert np.linalg.norm(obs) < 0.2, obs
+
+
+def test_replay_future_index_stays_in_episode():
+    replay = ReplayBuffer(10, 1, 1)
+    for episode_length in (4, 3, 5):
+        for t in range(episode_length):
+            replay.add(np.zeros(1), np.zeros(1), np.zeros(1), False)
+        if episode_length != 5:
+            replay.end_episode()
+    index = torch.arange(replay.size)
+    future = replay.future_index(index.repeat(50), torch.Generator().manual_seed(0))
+    same = replay.fields["episode"][future] == replay.fields["episode"][index.repeat(50)]
+    later = replay.fields["t"][future] >= replay.fields["t"][index.repeat(50)]
+    assert bool(same.all()) and bool(later.all())
+
+
+def test_metaworld_smoke_uses_env_reward_only_when_asked():
+    policy = train_sac(RandomGoalTask("reach-v3", goal_seed=0, seed=0), EnvReward(), 60, seed=0, config=TINY)
+    assert policy.act(np.zeros((2, 39))).shape == (2, 4)
