@@ -38,7 +38,6 @@ MISSING = "–"
 class Cell:
     """One result file, reduced to what the tables show."""
 
-    path: Path
     suite: str
     suite_hash: str
     suite_tasks: tuple[str, ...]
@@ -131,7 +130,6 @@ def load_cell(path: Path, results_dir: Path) -> Cell:
     if not math.isclose(get("evaluation.success_rate"), successes / len(episodes), abs_tol=1e-9):
         raise ValueError(f"{path}: field 'evaluation.success_rate' disagrees with 'evaluation.episodes'")
     cell = Cell(
-        path=path,
         suite=get("suite.name"),
         suite_hash=get("suite.hash"),
         suite_tasks=tuple(get("config.tasks")),
