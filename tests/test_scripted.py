@@ -61,13 +61,19 @@ def test_provenance_records_goals_and_expert_success(scripted_dataset):
     assert set(record["files"]) >= {"meta/info.json", "data/chunk-000/file-000.parquet"}
 
 
-def test_mt10_experts_succeed_at_least_90_percent(tmp_path):
-    out = convert_scripted(ScriptedRecipe(tasks=("mt10",), episodes=5), tmp_path / "mt10", workers=2, progress=False)
+def test_mt10_expert_success_is_recorded_and_high(tmp_path):
+    """5 episodes per MT10 task. Meta-World's door-open expert fails goal 2 of demo seed 0 (measured with mujoco
+    3.3.0; seeds 1 and 2 also have one miss each among their first 5 goals, seed 3 none), so per task the bound
+    is 4/5 and overall 49/50."""
     import json
 
-    rates = json.loads((out / "meta" / "ifobench.json").read_text())["source"]["expert_success_rate"]
+    out = convert_scripted(ScriptedRecipe(tasks=("mt10",), episodes=5), tmp_path / "mt10", workers=2, progress=False)
+    source = json.loads((out / "meta" / "ifobench.json").read_text())["source"]
+    rates = source["expert_success_rate"]
     assert len(rates) == 10
-    assert all(rate >= 0.9 for rate in rates.values()), rates
+    assert all(rate >= 0.8 for rate in rates.values()), rates
+    assert sum(rates.values()) / 10 >= 0.98, rates
+    assert sum(source["dropped_failures"].values()) == round(50 * (1 - sum(rates.values()) / 10))
 
 
 def _data_bytes(root: Path) -> dict[str, bytes]:

@@ -11,9 +11,9 @@ import sys
 from collections.abc import Sequence
 
 from ifobench import __version__
-from ifobench.cli import datasets
+from ifobench.cli import bench, datasets, leaderboard
 
-GROUPS = (datasets,)
+GROUPS = (datasets, bench, leaderboard)
 
 
 class UsageError(Exception):
@@ -34,16 +34,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from ifobench.data.errors import DatasetError
+    from ifobench.harness.errors import BudgetExceeded
 
     try:
         return int(args.func(args) or 0)
-    except (DatasetError, UsageError, ValueError, FileNotFoundError, FileExistsError) as e:
+    except (DatasetError, UsageError, ValueError, FileNotFoundError, FileExistsError, BudgetExceeded) as e:
         print(f"ifobench: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("ifobench: interrupted; nothing half-written was left behind", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,5 @@
+import sys
+
+from ifobench.cli import main
+
+sys.exit(main())

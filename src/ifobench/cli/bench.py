@@ -1,0 +1,48 @@
+"""``ifobench bench``: run a submission on a suite."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "bench"
+
+
+def register(groups: argparse._SubParsersAction) -> None:
+    parser = groups.add_parser(NAME, help="train and evaluate submissions on a suite")
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run every (task, seed) cell of a suite; finished cells are skipped")
+    run.add_argument("submission", help="submission folder, e.g. baselines/bc")
+    run.add_argument("--suite", required=True, help="suite name (benchmark/suites/<name>.toml) or path")
+    run.add_argument("--seeds", type=int, nargs="+", help="seeds to run (default: the suite's)")
+    run.add_argument("--tasks", nargs="+", help="tasks to run (default: the suite's)")
+    run.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    run.add_argument("--threads", type=int, default=1, help="torch threads for training (default 1)")
+    run.add_argument("--cache", help="demonstration cache directory (default: cache/demos)")
+    run.add_argument("--results", help="results directory (default: leaderboard/results)")
+    run.set_defaults(func=_run)
+    suites = commands.add_parser("suites", help="list the suites")
+    suites.set_defaults(func=_suites)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.harness.runner import DEMOS_CACHE, RESULTS_DIR, run_grid
+
+    results = Path(args.results) if args.results else RESULTS_DIR
+    cache = Path(args.cache) if args.cache else DEMOS_CACHE
+    records = run_grid(args.submission, args.suite, args.seeds, args.tasks, args.workers, results, cache, threads=args.threads)
+    for r in records:
+        print(f"{r['submission']['name']:<10} {r['task']:<26} seed {r['seed']}  success {r['evaluation']['success_rate']:.2f}"
+              f"  env steps {r['env_steps']}  train {r['wall_time_s']['train']:.0f}s")
+    print(f"{len(records)} cell(s) run; results under {results}")
+    return 0
+
+
+def _suites(args: argparse.Namespace) -> int:
+    from ifobench.harness.suite import known_suites, load_suite
+
+    for name in known_suites():
+        s = load_suite(name)
+        print(f"{s.name:<6} v{s.version}  {len(s.tasks)} task(s) x {len(s.seeds)} seed(s), budget {s.budget}: {s.description}")
+    return 0

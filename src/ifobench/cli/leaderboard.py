@@ -1,0 +1,41 @@
+"""``ifobench leaderboard``: build the tables, re-run a cell to check it."""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "leaderboard"
+
+
+def register(groups: argparse._SubParsersAction) -> None:
+    parser = groups.add_parser(NAME, help="build result tables and verify result cells")
+    commands = parser.add_subparsers(dest="command", required=True)
+    build = commands.add_parser("build", help="write leaderboard/README.md from leaderboard/results")
+    build.add_argument("--results", help="results directory (default: leaderboard/results)")
+    build.add_argument("--out", help="output markdown file (default: leaderboard/README.md)")
+    build.set_defaults(func=_build)
+    verify = commands.add_parser("verify", help="re-run one result cell and say whether it reproduces")
+    verify.add_argument("result", help="a result JSON under leaderboard/results")
+    verify.add_argument("--retrain", action="store_true", help="retrain from the recorded config instead of re-evaluating the saved policy")
+    verify.add_argument("--tolerance", type=float, default=0.1, help="allowed |success-rate difference| when retraining")
+    verify.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    verify.set_defaults(func=_verify)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.harness.results import RESULTS_DIR
+    from ifobench.leaderboard import LEADERBOARD_README, build
+
+    out = build(Path(args.results) if args.results else RESULTS_DIR, Path(args.out) if args.out else LEADERBOARD_README)
+    print(f"wrote {out}")
+    return 0
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from ifobench.harness.reproduce import reproduce
+
+    report = reproduce(args.result, retrain=args.retrain, tolerance=args.tolerance, workers=args.workers)
+    print(report.summary)
+    return 0 if report.reproduced else 1

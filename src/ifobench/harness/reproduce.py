@@ -1,0 +1,72 @@
+"""``leaderboard verify``: re-run one result cell from its recorded config and seed.
+
+Re-evaluating the saved policy must reproduce every episode exactly. Retraining (``--retrain``) runs the cell
+again from scratch into a temporary directory and must land within ``tolerance`` of the recorded success rate
+(training on CPU is deterministic for most methods, but not promised across machines or thread counts).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
+from ifobench.harness.errors import ProtocolError
+from ifobench.harness.results import REPO_ROOT, SCHEMA
+from ifobench.harness.submission import load_submission
+from ifobench.harness.suite import Suite, load_suite
+
+
+@dataclass
+class Reproduction:
+    reproduced: bool
+    summary: str
+
+
+def _load_record(path: Path) -> dict:
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ProtocolError(f"{path}: cannot read result ({e})") from None
+    if record.get("schema") != SCHEMA:
+        raise ProtocolError(f"{path}: field 'schema' is not {SCHEMA}")
+    return record
+
+
+def _suite_of(record: dict, path: Path) -> Suite:
+    suite = load_suite(record["suite"]["name"])
+    if suite.hash != record["suite"]["hash"]:
+        raise ProtocolError(f"{path}: suite '{suite.name}' changed since this result (hash {record['suite']['hash']} != {suite.hash})")
+    return suite
+
+
+def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1, workers: int = 1) -> Reproduction:
+    path = Path(result)
+    record = _load_record(path)
+    suite = _suite_of(record, path)
+    submission = load_submission(REPO_ROOT / "baselines" / record["submission"]["folder"])
+    recorded = record["evaluation"]
+    goals = [e["goal"] for e in recorded["episodes"]]
+    cell = f"{submission.name} / {record['task']} / seed {record['seed']}"
+    if not retrain:
+        module, _, qualname = record["checkpoint"]["policy_class"].partition(":")
+        ref = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(submission.folder))
+        again = summarise(evaluate(ref, record["task"], recorded["goal_seed"], goals, workers, f"submission '{submission.name}'"))
+        same = again["episodes"] == recorded["episodes"]
+        verdict = "reproduces exactly" if same else "DOES NOT reproduce"
+        return Reproduction(same, f"{cell}: re-evaluated saved policy on {len(goals)} goals: success "
+                                  f"{again['success_rate']:.3f} vs recorded {recorded['success_rate']:.3f}; {verdict}")
+    from ifobench.harness.runner import run_cell
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        again = run_cell(submission, suite, record["task"], record["seed"], workers,
+                         results_dir=tmp / "results")["evaluation"]
+    diff = abs(again["success_rate"] - recorded["success_rate"])
+    ok = diff <= tolerance
+    exact = again["episodes"] == recorded["episodes"]
+    verdict = "reproduces exactly" if exact else ("reproduces within tolerance" if ok else "DOES NOT reproduce")
+    return Reproduction(ok, f"{cell}: retrained: success {again['success_rate']:.3f} vs recorded "
+                            f"{recorded['success_rate']:.3f} (|diff| {diff:.3f}, tolerance {tolerance}); {verdict}")

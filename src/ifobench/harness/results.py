@@ -1,0 +1,55 @@
+"""Result files: one JSON per (suite, submission, task, seed) cell, with everything needed to re-run it."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import subprocess
+from importlib.metadata import version
+from pathlib import Path
+from typing import Any
+
+from ifobench import __version__
+
+REPO_ROOT = Path(__file__).resolve().parents[3]
+RESULTS_DIR = REPO_ROOT / "leaderboard" / "results"
+SCHEMA = "ifobench-result/1"
+
+
+def cell_name(task: str, seed: int) -> str:
+    return f"{task}/seed-{seed}"
+
+
+def result_path(results_dir: Path, suite: str, submission: str, task: str, seed: int) -> Path:
+    return results_dir / suite / submission / f"{cell_name(task, seed)}.json"
+
+
+def read_result(path: Path) -> dict[str, Any] | None:
+    """A finished result, or None when the file is absent or not a complete result."""
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return record if record.get("schema") == SCHEMA and "evaluation" in record else None
+
+
+def _git(*args: str) -> str | None:
+    try:
+        return subprocess.run(["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def run_provenance() -> dict[str, Any]:
+    """Code, lock and machine the result was produced with."""
+    lock = REPO_ROOT / "requirements.lock"
+    return {
+        "ifobench_version": __version__,
+        "git_commit": _git("rev-parse", "HEAD"),
+        "git_dirty": bool(_git("status", "--porcelain", "--untracked-files=no", "--", "src", "baselines", "benchmark")),
+        "lock_sha256": hashlib.sha256(lock.read_bytes()).hexdigest() if lock.is_file() else None,
+        "versions": {p: version(p) for p in ("torch", "mujoco", "metaworld", "lerobot", "numpy")},
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+    }

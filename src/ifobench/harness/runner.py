@@ -1,0 +1,187 @@
+"""The benchmark runner: train and evaluate every (task, seed) cell of a suite for one submission.
+
+Each cell: build (or reuse) the suite's demonstrations for the task, train the method against a budgeted,
+reward-free env, save its policy (safetensors + JSON) next to the result as ``seed-<n>.policy/``, evaluate it on every
+held-out goal and write the result JSON atomically. A cell whose result exists is skipped, so an interrupted
+grid resumes where it stopped; a cell is written only when complete, so nothing is lost or counted twice.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from ifobench.converters.scripted import ScriptedRecipe, convert_scripted
+from ifobench.data import load_demos
+from ifobench.data.atomic import write_json_atomic
+from ifobench.data.provenance import sha256_file
+from ifobench.envs import N_GOALS
+from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
+from ifobench.harness.errors import ProtocolError
+from ifobench.harness.results import REPO_ROOT, RESULTS_DIR, SCHEMA, read_result, result_path, run_provenance
+from ifobench.harness.submission import CHECKPOINT_SUFFIXES, Submission, load_submission
+from ifobench.harness.suite import Suite, load_suite
+from ifobench.harness.training_env import training_env_factory
+
+DEMOS_CACHE = REPO_ROOT / "cache" / "demos"
+
+
+def demo_recipe(suite: Suite, task: str, with_actions: bool) -> ScriptedRecipe:
+    return ScriptedRecipe(
+        tasks=(task,),
+        episodes=suite.demos.episodes,
+        seed=suite.demos.seed,
+        action_noise=suite.demos.action_noise,
+        keep_actions=with_actions,
+    )
+
+
+def ensure_demos(recipe: ScriptedRecipe, cache: Path = DEMOS_CACHE) -> Path:
+    """The dataset for ``recipe``, converted once and cached under a hash of the recipe."""
+    key = hashlib.sha256(json.dumps(asdict(recipe), sort_keys=True).encode()).hexdigest()[:16]
+    out = cache / f"{'-'.join(recipe.tasks)}-{key}"
+    if not (out / "meta" / "ifobench.json").is_file():
+        shutil.rmtree(out, ignore_errors=True)
+        convert_scripted(recipe, out, progress=False)
+    return out
+
+
+def dataset_digest(root: Path) -> str:
+    """sha256 of the dataset's provenance file, which itself holds the sha256 of every file."""
+    return sha256_file(root / "meta" / "ifobench.json")
+
+
+def curve_goals(n: int) -> list[int]:
+    """``n`` evaluation goals spread over the 50 (the learning curve uses a subset)."""
+    return sorted({round(i * N_GOALS / n) for i in range(n)})
+
+
+class TrainingLog:
+    """Given to ``train`` as ``log``: ``log(**metrics)`` records metrics; ``log.checkpoint(policy)`` lets the
+    harness measure the learning curve when the step count has passed the next curve point."""
+
+    def __init__(self, suite: Suite, task: str, counter, workdir: Path, submission: Submission, workers: int):
+        self.suite, self.task, self.counter = suite, task, counter
+        self.workdir, self.submission, self.workers = workdir, submission, workers
+        self.points = suite.curve_points()
+        self.curve: list[dict[str, Any]] = []
+        self.metrics: list[dict[str, Any]] = []
+
+    def __call__(self, **metrics: Any) -> None:
+        self.metrics.append({"env_steps": self.counter.used, **metrics})
+
+    def checkpoint(self, policy) -> None:
+        if not self.points or self.counter.used < self.points[0]:
+            return
+        while self.points and self.counter.used >= self.points[0]:
+            self.points.pop(0)
+        ref = save_policy(policy, self.workdir / "curve", self.submission)
+        goals = curve_goals(self.suite.evaluation.checkpoint_episodes)
+        episodes = evaluate(ref, self.task, self.suite.evaluation.goal_seed, goals, self.workers, self.submission.name)
+        self.curve.append({"env_steps": self.counter.used, **{k: v for k, v in summarise(episodes).items() if k != "episodes"}})
+
+
+def save_policy(policy, directory: Path, submission: Submission) -> PolicyRef:
+    """Save a policy without pickle: only safetensors and JSON files are allowed."""
+    shutil.rmtree(directory, ignore_errors=True)
+    directory.mkdir(parents=True)
+    policy.save(directory)
+    bad = [p.name for p in directory.rglob("*") if p.is_file() and p.suffix not in CHECKPOINT_SUFFIXES]
+    if bad:
+        raise ProtocolError(f"submission '{submission.name}': field 'save': wrote {bad}; only safetensors and JSON are allowed")
+    return PolicyRef.of(policy, directory, submission.folder)
+
+
+def run_cell(
+    submission: Submission, suite: Suite, task: str, seed: int, workers: int = 1,
+    results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE, threads: int = 1,
+) -> dict[str, Any]:
+    """Train and evaluate one cell; returns the result record (also written to disk).
+
+    Training runs with ``threads`` torch threads (default 1: on a shared 2-core machine a second, contended
+    OpenMP thread made a 256x256 MLP update 50x slower).
+    """
+    torch.set_num_threads(threads)
+    dataset = ensure_demos(demo_recipe(suite, task, with_actions=submission.uses_actions), cache)
+    demos = load_demos(dataset, with_actions=submission.uses_actions)
+    make_env, counter = training_env_factory(task, suite.demos.seed, suite.budget, seed)
+    result_file = result_path(results_dir, suite.name, submission.name, task, seed)
+    final_dir = result_file.with_suffix(".policy")
+    workdir = final_dir.with_name(f".{final_dir.name}.partial")
+    shutil.rmtree(workdir, ignore_errors=True)
+    log = TrainingLog(suite, task, counter, workdir, submission, workers)
+    torch.manual_seed(seed)
+    method = submission.make_method()
+    start = time.perf_counter()
+    policy = method.train(demos, make_env, suite.budget, seed, log)
+    train_time = time.perf_counter() - start
+    ref = save_policy(policy, workdir / "policy", submission)
+    start = time.perf_counter()
+    episodes = evaluate(ref, task, suite.evaluation.goal_seed, list(range(suite.evaluation.episodes)), workers, f"submission '{submission.name}'")
+    eval_time = time.perf_counter() - start
+    shutil.rmtree(workdir / "curve", ignore_errors=True)
+    shutil.rmtree(final_dir, ignore_errors=True)
+    (workdir / "policy").rename(final_dir)
+    shutil.rmtree(workdir, ignore_errors=True)
+    ref = PolicyRef(ref.module, ref.qualname, str(final_dir), ref.submission_folder)
+    record = {
+        "schema": SCHEMA,
+        "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash},
+        "submission": submission.as_dict(),
+        "task": task,
+        "seed": seed,
+        "evaluation": {"goal_seed": suite.evaluation.goal_seed, "horizon": suite.evaluation.horizon, **summarise(episodes)},
+        "curve": log.curve,
+        "train_metrics": log.metrics[-50:],
+        "env_steps": counter.used,
+        "budget": suite.budget,
+        "wall_time_s": {"train": round(train_time, 2), "eval": round(eval_time, 2)},
+        "torch_threads": threads,
+        "dataset": {"recipe": asdict(demo_recipe(suite, task, submission.uses_actions)), "sha256": dataset_digest(dataset)},
+        "checkpoint": {
+            "path": _relative(final_dir),
+            "policy_class": f"{ref.module}:{ref.qualname}",
+            "files": {p.name: sha256_file(p) for p in sorted(final_dir.iterdir())},
+        },
+        "config": suite.as_dict(),
+        "provenance": run_provenance(),
+    }
+    write_json_atomic(result_file, record)
+    return record
+
+
+def _relative(path: Path) -> str:
+    try:
+        return path.resolve().relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def run_grid(
+    submission_dir: str | Path, suite_name: str, seeds: list[int] | None = None, tasks: list[str] | None = None,
+    workers: int = 1, results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE, progress: bool = True,
+    threads: int = 1,
+) -> list[dict[str, Any]]:
+    """Run every missing cell of the grid; finished cells are skipped (resume)."""
+    submission = load_submission(submission_dir)
+    suite = load_suite(suite_name)
+    tasks = list(tasks or suite.tasks)
+    unknown = [t for t in tasks if t not in suite.tasks]
+    if unknown:
+        raise ProtocolError(f"{suite.path}: task(s) {', '.join(unknown)} are not in suite '{suite.name}'")
+    cells = [(t, s) for s in (seeds if seeds is not None else suite.seeds) for t in tasks]
+    todo = [c for c in cells if read_result(result_path(results_dir, suite.name, submission.name, *c)) is None]
+    records = []
+    bar = tqdm(todo, desc=f"{submission.name} on {suite.name}", unit="cell", disable=not progress)
+    for task, seed in bar:
+        bar.set_postfix_str(f"{task} seed {seed}")
+        records.append(run_cell(submission, suite, task, seed, workers, results_dir, cache, threads))
+    return records

@@ -1,0 +1,56 @@
+"""Small policy building blocks shared by submissions: a deterministic MLP policy saved as safetensors + JSON."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+
+def mlp(sizes: list[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2:
+            layers.append(activation())
+    return nn.Sequential(*layers)
+
+
+class MLPPolicy(nn.Module):
+    """a = tanh(MLP((s - mean) / std)): deterministic, stateless, batch in, batch out."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int]):
+        super().__init__()
+        self.config = {"obs_dim": obs_dim, "act_dim": act_dim, "hidden": list(hidden)}
+        self.net = mlp([obs_dim, *hidden, act_dim])
+        self.register_buffer("obs_mean", torch.zeros(obs_dim))
+        self.register_buffer("obs_std", torch.ones(obs_dim))
+
+    def set_normalisation(self, states: torch.Tensor) -> None:
+        self.obs_mean.copy_(states.mean(0))
+        self.obs_std.copy_(states.std(0).clamp_min(1e-3))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net((obs - self.obs_mean) / self.obs_std))
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    def reset(self) -> None:
+        """Stateless: nothing to reset between episodes."""
+
+    def save(self, directory: Path) -> None:
+        save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(Path(directory) / "policy.safetensors"))
+        (Path(directory) / "policy.json").write_text(json.dumps(self.config, indent=2))
+
+    @classmethod
+    def load(cls, directory: Path) -> MLPPolicy:
+        config = json.loads((Path(directory) / "policy.json").read_text())
+        policy = cls(**config)
+        policy.load_state_dict(load_file(str(Path(directory) / "policy.safetensors")))
+        return policy.eval()

@@ -1,0 +1,212 @@
+"""The fixed protocol: budgets, hidden rewards, the ifo track without actions, determinism, resume, bad input."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ifobench.cli import main
+from ifobench.data import DatasetError
+from ifobench.harness.errors import BudgetExceeded, ProtocolError
+from ifobench.harness.evaluate import PolicyRef, evaluate
+from ifobench.harness.runner import run_cell, run_grid, save_policy
+from ifobench.harness.submission import load_submission
+from ifobench.harness.suite import load_suite
+
+REPO = Path(__file__).resolve().parents[1]
+
+SUITE = """
+name = "tiny"
+version = 1
+description = "test suite"
+tasks = ["reach-v3", "drawer-close-v3"]
+seeds = [0, 1]
+
+[demos]
+source = "scripted"
+episodes = 2
+seed = 0
+action_noise = 0.0
+
+[training]
+budget = {budget}
+
+[evaluation]
+goal_seed = 2027
+episodes = 3
+horizon = 500
+checkpoints = 2
+checkpoint_episodes = 2
+"""
+
+METHODS = '''
+import numpy as np
+from ifobench.data import load_demos
+
+
+class Policy:
+    def __init__(self, scale=0.0, out=None):
+        self.scale, self.out = scale, out
+    def act(self, obs):
+        if self.out == "shape":
+            return np.zeros((len(obs), 3))
+        if self.out == "nan":
+            return np.full((len(obs), 4), np.nan)
+        return np.full((len(obs), 4), self.scale)
+    def reset(self):
+        pass
+    def save(self, directory):
+        import json
+        (directory / "policy.json").write_text(json.dumps({"scale": self.scale, "out": self.out}))
+    @classmethod
+    def load(cls, directory):
+        import json
+        return cls(**json.loads((directory / "policy.json").read_text()))
+
+
+class Walker:
+    """Steps the env `steps` times with constant actions, records what it saw, checkpoints as it goes."""
+    def __init__(self, steps=0, out=None, want_actions=False):
+        self.steps, self.out, self.want_actions = steps, out, want_actions
+    def train(self, demos, make_env, budget, seed, log):
+        if self.want_actions:
+            load_demos(demos.root, with_actions=True)
+        env = make_env()
+        obs, info = env.reset()
+        rewards, infos = [], [info]
+        policy = Policy(0.1, self.out)
+        for _ in range(self.steps):
+            obs, reward, terminated, truncated, info = env.step(np.zeros(4))
+            rewards.append(reward)
+            infos.append(info)
+            log.checkpoint(policy)
+            if truncated:
+                obs, info = env.reset()
+        log(max_reward=max(rewards or [0.0]), any_info=any(bool(i) for i in infos))
+        return policy
+'''
+
+
+def _submission(folder: Path, track: str = "ifo", **hyper) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "methods.py").write_text(METHODS)
+    hp = "\n".join(f"{k} = {json.dumps(v)}" for k, v in hyper.items())
+    (folder / "submission.toml").write_text(
+        f'name = "{folder.name}"\ntrack = "{track}"\nentry_point = "methods:Walker"\npaper = "test"\n\n[hyperparameters]\n{hp}\n'
+    )
+    return folder
+
+
+def _suite(tmp_path: Path, budget: int = 600) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(SUITE.format(budget=budget))
+    return path
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("demo-cache")
+
+
+def test_training_env_hides_reward_and_counts_steps(tmp_path, cache):
+    sub = load_submission(_submission(tmp_path / "walker", steps=600))
+    record = run_cell(sub, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    assert record["env_steps"] == 600
+    assert record["train_metrics"][-1]["max_reward"] == 0.0 and not record["train_metrics"][-1]["any_info"]
+    assert [p["env_steps"] for p in record["curve"]] == [300, 600]
+    assert len(record["evaluation"]["episodes"]) == 3
+    assert (tmp_path / "res/tiny/walker/reach-v3/seed-0.policy/policy.json").is_file()
+
+
+def test_stepping_past_the_budget_fails(tmp_path, cache):
+    sub = load_submission(_submission(tmp_path / "greedy", steps=601))
+    with pytest.raises(BudgetExceeded, match="budget of 600"):
+        run_cell(sub, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    assert not (tmp_path / "res/tiny/greedy/reach-v3/seed-0.json").exists()
+
+
+def test_ifo_submission_gets_no_actions(tmp_path, cache):
+    sub = load_submission(_submission(tmp_path / "peeker", want_actions=True))
+    with pytest.raises(DatasetError, match="no 'action' column"):
+        run_cell(sub, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    oracle = load_submission(_submission(tmp_path / "oracle", track="oracle", want_actions=True))
+    run_cell(oracle, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+
+
+def test_evaluation_is_deterministic_across_runs_and_workers(tmp_path):
+    sub = load_submission(REPO / "baselines" / "random")
+    policy = sub.make_method().train(None, None, 0, 3, None)
+    ref = save_policy(policy, tmp_path / "policy", sub)
+    goals = list(range(20))
+    first = evaluate(ref, "reach-v3", 2027, goals, workers=1)
+    again = evaluate(ref, "reach-v3", 2027, goals, workers=1)
+    parallel = evaluate(ref, "reach-v3", 2027, goals, workers=2)
+    assert first == again == parallel
+    assert len({e.episode_return for e in first}) > 1
+
+
+@pytest.mark.parametrize("out, message", [("shape", r"returned shape \(3, 3\), expected \(3, 4\)"), ("nan", "NaN")])
+def test_bad_policy_output_names_the_submission(tmp_path, cache, out, message):
+    sub = load_submission(_submission(tmp_path / f"bad-{out}", out=out))
+    with pytest.raises(ProtocolError, match=rf"submission 'bad-{out}': field 'act': .*{message}"):
+        run_cell(sub, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+
+
+def test_malformed_submissions_and_suites(tmp_path, capsys):
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "submission.toml").write_text('name = "broken"\ntrack = "ifo"\nentry_point = "nowhere:Nothing"\npaper = "x"\n')
+    not_toml = _submission(tmp_path / "not-toml")
+    (not_toml / "submission.toml").write_text("name = [unclosed")
+    bad_track = _submission(tmp_path / "bad-track")
+    (bad_track / "submission.toml").write_text(
+        (bad_track / "submission.toml").read_text().replace('track = "ifo"', 'track = "cheating"')
+    )
+    cases = [
+        (["bench", "run", str(broken), "--suite", "smoke"], "field 'entry_point'"),
+        (["bench", "run", str(not_toml), "--suite", "smoke"], "not valid TOML"),
+        (["bench", "run", str(bad_track), "--suite", "smoke"], "field 'track' must be one of"),
+        (["bench", "run", str(REPO / "baselines/random"), "--suite", "nonesuch"], "unknown suite 'nonesuch'"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+    bad_suite = _suite(tmp_path)
+    bad_suite.write_text(bad_suite.read_text().replace("goal_seed = 2027", "goal_seed = 0"))
+    with pytest.raises(ProtocolError, match="field 'demos.seed' must differ"):
+        load_suite(bad_suite)
+
+
+def test_killed_grid_resumes_without_losing_or_duplicating(tmp_path, cache):
+    submission = _submission(tmp_path / "walker", steps=600)
+    suite = _suite(tmp_path)
+    results = tmp_path / "res"
+    cmd = [sys.executable, "-m", "ifobench.cli", "bench", "run", str(submission), "--suite", str(suite),
+           "--results", str(results), "--cache", str(cache)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    first_cell = results / "tiny/walker/reach-v3/seed-0.json"
+    deadline = time.time() + 240
+    while time.time() < deadline and not first_cell.exists() and proc.poll() is None:
+        time.sleep(0.1)
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_before = {p: p.read_bytes() for p in results.rglob("seed-*.json")}
+    assert first_cell in done_before and len(done_before) < 4
+    records = run_grid(submission, str(suite), results_dir=results, cache=cache, progress=False)
+    assert len(records) == 4 - len(done_before)
+    after = sorted(results.rglob("seed-*.json"))
+    assert len(after) == 4
+    assert all(p.read_bytes() == b for p, b in done_before.items())
+    assert not list(results.rglob("*.partial*"))
+    cells = {(json.loads(p.read_text())["task"], json.loads(p.read_text())["seed"]) for p in after}
+    assert cells == {(t, s) for t in ("reach-v3", "drawer-close-v3") for s in (0, 1)}
