@@ -41,5 +41,5 @@ class BehaviourCloning:
             loss.backward()
             optimiser.step()
             if step % 1000 == 0 or step == self.gradient_steps - 1:
-                log(step=step, bc_loss=float(loss))
+                log(step=step, bc_loss=loss.item())
         return policy.eval()
