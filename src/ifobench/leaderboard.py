@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections import Counter
 from dataclasses import dataclass
 from functools import partial
@@ -21,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ifobench.data.atomic import write_text_atomic
 from ifobench.harness.results import SCHEMA
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -335,18 +334,6 @@ def render(tables: list[SuiteTable], results_label: str) -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(out: Path, text: str) -> None:
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _label(results_dir: Path) -> str:
     """The results folder as a reader would type it: relative to the repository when inside it."""
     resolved = results_dir.resolve()
@@ -359,5 +346,5 @@ def build(results_dir: Path, out: Path) -> Path:
     cells = load_cells(results_dir)
     suites = dict.fromkeys(c.suite for c in cells)
     tables = [make_suite(s, [c for c in cells if c.suite == s]) for s in suites]
-    _write_atomic(Path(out), render(tables, _label(results_dir)))
+    write_text_atomic(Path(out), render(tables, _label(results_dir)))
     return Path(out)
