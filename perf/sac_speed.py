@@ -1,8 +1,9 @@
 """Env steps per second of Stable-Baselines3's SAC and ifobench's SAC core at identical settings, side by side.
 
 Settings: reach-v3 with Meta-World's dense reward, random goal per episode, 256x256 MLPs, batch 256, one gradient
-step per env step, the given torch thread count. Only the steps after ``learning_starts`` are timed (those are the
-ones with updates). Runs alternate (SB3, ours, SB3, ours, ...) so that load from other processes hits both alike.
+step per env step, the given torch thread count, no observation normalisation (SB3 has none). Only the steps after
+``learning_starts`` are timed (those are the ones with updates). Runs alternate (SB3, ours, SB3, ours, ...) so that
+load from other processes hits both alike.
 
     .venv/bin/python perf/sac_speed.py --steps 3000 --learning-starts 1000 --repeats 1
 """
@@ -21,7 +22,7 @@ from ifobench.rl.goals import RandomGoalTask
 def ours(steps: int, learning_starts: int, threads: int, seed: int) -> float:
     env = RandomGoalTask("reach-v3", goal_seed=0, seed=seed)
     stamps: dict[int, float] = {}
-    config = SACConfig(learning_starts=learning_starts, log_every=learning_starts, num_threads=threads)
+    config = SACConfig(learning_starts=learning_starts, log_every=learning_starts, num_threads=threads, normalize_obs=False)
     train_sac(env, EnvReward(), learning_starts + steps, seed, config, lambda step, m, p: stamps.setdefault(step, time.perf_counter()))
     end = time.perf_counter()
     return steps / (end - stamps[learning_starts])

@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+CLIP = 10.0
+"""Normalised observations are clipped to [-CLIP, CLIP]."""
+
 
 class RunningNorm:
     """Welford running mean and variance of observations; ``normalize`` uses the copy taken at the last ``freeze``.
@@ -12,7 +15,7 @@ class RunningNorm:
     The loop freezes at episode ends, so acting and every update within an episode use the same statistics.
     """
 
-    def __init__(self, dim: int, clip: float = 10.0, eps: float = 1e-8):
+    def __init__(self, dim: int, clip: float = CLIP, eps: float = 1e-8):
         self.clip = clip
         self.eps = eps
         self.count = 0

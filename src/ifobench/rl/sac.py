@@ -26,7 +26,7 @@ import torch
 from ifobench.rl.checkpoint import load_checkpoint, load_optimizer_state, optimizer_state, save_checkpoint
 from ifobench.rl.hooks import Conditioner, RewardModel, Relabel, bind
 from ifobench.rl.networks import Actor, TwinCritic
-from ifobench.rl.normalizer import RunningNorm
+from ifobench.rl.normalizer import CLIP, RunningNorm
 from ifobench.rl.replay import Batch, ReplayBuffer
 
 
@@ -92,7 +92,8 @@ class SACAgent:
     @torch.inference_mode()
     def explore(self, obs: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """A stochastic action for one observation."""
-        x = self.inputs(torch.as_tensor(obs, dtype=torch.float32)[None], None if z is None else torch.as_tensor(z, dtype=torch.float32)[None])
+        x = torch.as_tensor(obs, dtype=torch.float32)[None]
+        x = self.inputs(x, None if z is None else torch.as_tensor(z, dtype=torch.float32)[None])
         return self.actor.sample(x, self.generator)[0][0].numpy()
 
     def random_action(self) -> np.ndarray:
@@ -182,7 +183,7 @@ class SACPolicy:
         """Actions for a batch of observations (and latents ``z[N, cond_dim]`` when conditioned)."""
         x = torch.as_tensor(obs, dtype=torch.float32)
         if self.normalize:
-            x = ((x - self.mean) / self.std).clamp(-10.0, 10.0)
+            x = ((x - self.mean) / self.std).clamp(-CLIP, CLIP)
         if self.cond_dim:
             x = torch.cat([x, torch.as_tensor(z, dtype=torch.float32)], dim=-1)
         return self.actor.mode(x).numpy()
