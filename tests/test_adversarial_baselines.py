@@ -1,0 +1,77 @@
+"""GAIL, GAIfO, AIRL and AMP load as submissions and run one cell through the runner within its budget.
+
+The discriminator losses and reward forms are tested on synthetic data in ``test_discriminator.py``; here only
+the wiring: demos to expert trajectories, hyperparameters to configs, the harness log, the budget, the tracks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+
+from ifobench.data.loader import Demos
+from ifobench.harness.errors import ProtocolError
+from ifobench.harness.runner import run_cell
+from ifobench.harness.submission import load_submission
+from ifobench.harness.suite import load_suite
+from ifobench.rl.imitation import expert_trajectories
+
+REPO = Path(__file__).resolve().parents[1]
+METHODS = {"gail": "oracle", "gaifo": "ifo", "airl": "oracle", "amp": "ifo"}
+
+SUITE = """
+name = "tiny-adversarial"
+version = 1
+description = "test suite"
+tasks = ["reach-v3"]
+seeds = [0]
+demos = {source = "scripted", episodes = 2, seed = 0, action_noise = 0.0}
+training = {budget = 600}
+evaluation = {goal_seed = 2027, episodes = 3, horizon = 500, checkpoints = 1, checkpoint_episodes = 1}
+"""
+
+SMALL = {
+    "sac": {"hidden": [32, 32], "batch_size": 16, "learning_starts": 500, "buffer_size": 1000, "log_every": 200},
+    "discriminator": {"hidden": [32, 32]},
+}
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("demo-cache")
+
+
+@pytest.mark.parametrize("name", METHODS)
+def test_submission_runs_one_cell_within_budget(tmp_path, cache, name):
+    submission = load_submission(REPO / "baselines" / name)
+    assert submission.track == METHODS[name]
+    small = {table: {**submission.hyperparameters[table], **SMALL[table]} for table in SMALL}
+    submission = dataclasses.replace(submission, hyperparameters=small)
+    (tmp_path / "tiny.toml").write_text(SUITE)
+    suite = load_suite(tmp_path / "tiny.toml")
+    record = run_cell(submission, suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    assert record["env_steps"] == record["budget"] == 600
+    assert [p["env_steps"] for p in record["curve"]] == [600]
+    assert len(record["evaluation"]["episodes"]) == 3
+    assert {"step", "disc_loss", "critic_loss", "reward"} <= set(record["train_metrics"][-1])
+    assert record["checkpoint"]["policy_class"] == "ifobench.rl.sac:SACPolicy"
+
+
+def test_expert_trajectories_pair_each_state_with_its_successor():
+    states = torch.arange(10, dtype=torch.float32)[:, None].repeat(1, 39)
+    demos = Demos(states, torch.tensor([0] * 6 + [1] * 4), ["reach-v3"], torch.tensor([0, 0]), 80, torch.ones(10, 4))
+    trajectories = expert_trajectories(demos, with_actions=True)
+    assert [len(t["obs"]) for t in trajectories] == [6, 4] and [len(t["act"]) for t in trajectories] == [5, 3]
+    assert trajectories[1]["obs"][0, 0] == 6
+    assert "act" not in expert_trajectories(dataclasses.replace(demos, actions=None), with_actions=False)[0]
+
+
+def test_paper_fixed_and_unknown_hyperparameters_are_refused():
+    submission = load_submission(REPO / "baselines" / "gaifo")
+    for bad, message in (({"loss": "lsq"}, "fixed by the method's paper"), ({"nonesuch": 1}, "unknown key")):
+        wrong = dataclasses.replace(submission, hyperparameters={"discriminator": bad})
+        with pytest.raises(ProtocolError, match=f"field 'hyperparameters'.*{message}"):
+            wrong.make_method()
