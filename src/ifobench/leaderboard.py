@@ -38,7 +38,7 @@ class Cell:
     """One result file, reduced to what the tables show."""
 
     suite: str
-    suite_hash: str
+    suite_version: int
     suite_tasks: tuple[str, ...]
     submission: str
     track: str
@@ -130,7 +130,7 @@ def load_cell(path: Path, results_dir: Path) -> Cell:
         raise ValueError(f"{path}: field 'evaluation.success_rate' disagrees with 'evaluation.episodes'")
     cell = Cell(
         suite=get("suite.name"),
-        suite_hash=get("suite.hash"),
+        suite_version=int(get("suite.version")),
         suite_tasks=tuple(get("config.tasks")),
         submission=get("submission.name"),
         track=get("submission.track"),
@@ -183,8 +183,10 @@ def make_row(cells: list[Cell]) -> Row:
 
 
 def make_suite(name: str, cells: list[Cell]) -> SuiteTable:
-    """The suite's tasks come from its config; the seeds expected are the most any (submission, task) has."""
-    tasks = tuple(dict.fromkeys([*cells[0].suite_tasks, *(c.task for c in cells)]))
+    """The tasks are those of the newest suite version present (cells of tasks it dropped are left out); the
+    seeds expected are the most any (submission, task) has."""
+    tasks = max(cells, key=lambda c: c.suite_version).suite_tasks
+    cells = [c for c in cells if c.task in tasks]
     n_seeds = max(Counter((c.submission, c.task) for c in cells).values())
     names = dict.fromkeys(c.submission for c in cells)
     rows = [make_row([c for c in cells if c.submission == n]) for n in names]
@@ -307,13 +309,13 @@ def _counts(values: list[str]) -> str:
 
 def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
     """The code, lock and suite versions the cells were produced with, and how to re-run any of them."""
-    hashes = sorted({c.suite_hash for c in table.cells})
-    mixed = " (**results from different versions of the suite are mixed**)" if len(hashes) > 1 else ""
+    versions = sorted({c.suite_version for c in table.cells})
     commits = _counts([(c.git_commit or "unknown")[:12] + (" dirty" if c.git_dirty else "") for c in table.cells])
     locks = _counts([(c.lock_sha256 or "unknown")[:12] for c in table.cells])
     verify = f"ifobench leaderboard verify {results_label}"
     return [
-        f"Provenance: suite hash {', '.join(f'`{h}`' for h in hashes)}{mixed}; git commits {commits}; "
+        f"Provenance: suite version(s) {', '.join(map(str, versions))} (a cell is kept across versions only while "
+        f"its demos, budget and evaluation are unchanged); git commits {commits}; "
         f"lock sha256 {locks}. Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
         f"for example `{verify}/{table.cells[0].relative.as_posix()}`.",
         "",

@@ -16,7 +16,7 @@ from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.results import REPO_ROOT, SCHEMA
 from ifobench.harness.submission import load_submission
-from ifobench.harness.suite import Suite, load_suite
+from ifobench.harness.suite import Suite, cell_config, load_suite
 
 
 @dataclass
@@ -37,8 +37,8 @@ def _load_record(path: Path) -> dict:
 
 def _suite_of(record: dict, path: Path) -> Suite:
     suite = load_suite(record["suite"]["name"])
-    if suite.hash != record["suite"]["hash"]:
-        raise ProtocolError(f"{path}: suite '{suite.name}' changed since this result (hash {record['suite']['hash']} != {suite.hash})")
+    if cell_config(record["config"], record["task"]) != suite.cell_config(record["task"]):
+        raise ProtocolError(f"{path}: suite '{suite.name}' changed its demos, budget or evaluation since this result")
     return suite
 
 

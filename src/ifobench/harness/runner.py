@@ -28,7 +28,7 @@ from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.results import REPO_ROOT, RESULTS_DIR, SCHEMA, read_result, result_path, run_provenance
 from ifobench.harness.submission import CHECKPOINT_SUFFIXES, Submission, load_submission
-from ifobench.harness.suite import Suite, load_suite
+from ifobench.harness.suite import Suite, cell_config, load_suite
 from ifobench.harness.training_env import training_env_factory
 
 DEMOS_CACHE = REPO_ROOT / "cache" / "demos"
@@ -165,6 +165,11 @@ def _relative(path: Path) -> str:
         return str(path)
 
 
+def _finished(record: dict[str, Any] | None, suite: Suite) -> bool:
+    """A cell is done when its result exists and was made under the suite's current cell config."""
+    return record is not None and cell_config(record["config"], record["task"]) == suite.cell_config(record["task"])
+
+
 def run_grid(
     submission_dir: str | Path, suite_name: str, seeds: list[int] | None = None, tasks: list[str] | None = None,
     workers: int = 1, results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE, progress: bool = True,
@@ -178,7 +183,7 @@ def run_grid(
     if unknown:
         raise ProtocolError(f"{suite.path}: task(s) {', '.join(unknown)} are not in suite '{suite.name}'")
     cells = [(t, s) for s in (seeds if seeds is not None else suite.seeds) for t in tasks]
-    todo = [c for c in cells if read_result(result_path(results_dir, suite.name, submission.name, *c)) is None]
+    todo = [c for c in cells if not _finished(read_result(result_path(results_dir, suite.name, submission.name, *c)), suite)]
     records = []
     bar = tqdm(todo, desc=f"{submission.name} on {suite.name}", unit="cell", disable=not progress)
     for task, seed in bar:

@@ -57,10 +57,19 @@ class Suite:
     def hash(self) -> str:
         return hashlib.sha256(json.dumps(self.as_dict(), sort_keys=True).encode()).hexdigest()[:16]
 
+    def cell_config(self, task: str) -> dict[str, Any]:
+        """What one (task, seed) cell depends on: adding or dropping other tasks leaves it valid."""
+        return cell_config(self.as_dict(), task)
+
     def curve_points(self) -> list[int]:
         """Environment-step counts at which the learning curve is measured (the last one is the budget)."""
         n = self.evaluation.checkpoints
         return [round(self.budget * (i + 1) / n) for i in range(n)]
+
+
+def cell_config(suite: dict[str, Any], task: str) -> dict[str, Any]:
+    """The part of a suite (as recorded in a result's ``config``) that determines the cell of ``task``."""
+    return {"task": task, "demos": suite["demos"], "budget": suite["budget"], "evaluation": suite["evaluation"]}
 
 
 def known_suites() -> list[str]:
