@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# One intra-op thread per test process: on 2 shared cores a second, contended OpenMP thread made small
+# torch updates 20-50x slower (measured here), and test results must not depend on the thread count.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 

@@ -8,9 +8,7 @@ Section 4.4, and the paper's gradient penalty):
     min_D  E_{pi_E}[(D(x) - 1)^2] + E_pi[(D(x) + 1)^2] + (w_gp / 2) E_{pi_E}[|grad_x D(x)|^2]
     reward r(x) = max(0, 1 - 0.25 (D(x) - 1)^2)  in [0, 1]
 
-The paper's w_gp = 10 is taken on its normalised observations; the shared discriminator takes the gradient on raw
-Meta-World states (metres, expert std about 0.05), where w_gp = 10 leaves D flat, so ``submission.toml`` uses
-0.01 (about 4 in units of the positions' expert standard deviation).
+As in the paper, w_gp = 10 and the gradient is taken on the normalised discriminator input (expert statistics).
 
 x is a window of ``discriminator.window`` consecutive states ending at s' (the paper's (s, s') is window 2).
 This is AMP in the pure imitation setting (w_G = 0: no task reward, which this benchmark never shows a method).

@@ -8,8 +8,8 @@ literature review Section 4.1, with the labels swapped so that larger means more
 
 Oracle track: D reads the expert's actions. The paper optimises the policy with TRPO on fresh on-policy
 rollouts; here, as for every baseline, the policy is the shared off-policy SAC, and D is trained on replayed
-policy samples (as in DAC, Kostrikov et al. 2019), with a gradient penalty on expert/policy interpolates that the
-paper does not have (its weight is on raw states; see ``baselines/amp/amp.py``).
+policy samples (as in DAC, Kostrikov et al. 2019), with a gradient penalty (weight 10, on the normalised input) on expert/policy
+interpolates that the paper does not have.
 """
 
 from __future__ import annotations

@@ -118,6 +118,7 @@ def run_cell(
     workdir = final_dir.with_name(f".{final_dir.name}.partial")
     shutil.rmtree(workdir, ignore_errors=True)
     log = TrainingLog(suite, task, counter, workdir, submission, workers)
+    provenance = run_provenance()
     torch.manual_seed(seed)
     method = submission.make_method()
     start = time.perf_counter()
@@ -152,7 +153,7 @@ def run_cell(
             "files": {p.name: sha256_file(p) for p in sorted(final_dir.iterdir())},
         },
         "config": suite.as_dict(),
-        "provenance": run_provenance(),
+        "provenance": provenance,
     }
     write_json_atomic(result_file, record)
     return record

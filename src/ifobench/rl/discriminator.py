@@ -28,6 +28,11 @@ from ifobench.rl.replay import Batch, ReplayBuffer
 if TYPE_CHECKING:
     from ifobench.rl.sac import SACAgent
 
+STD_FLOOR = 1e-2
+"""Smallest input std used for normalisation: expert dimensions that barely move (reach-v3's gripper opening,
+std 0.0009; constant quaternions, std ~1e-4) would otherwise put any policy hundreds of stds away and let the
+discriminator separate on them alone."""
+
 Trajectory = dict[str, torch.Tensor]
 """One expert episode: ``obs[T+1, obs_dim]`` and, for (s, a) features, ``act[T, act_dim]``."""
 
@@ -99,6 +104,11 @@ class Normalized(nn.Module):
         self.register_buffer("std", std)
         self.net = mlp(len(mean), hidden, 1)
 
+    @property
+    def input_scale(self) -> torch.Tensor:
+        """d(normalised input)/d(input) is 1/std: gradient penalties are taken on the normalised input."""
+        return self.std
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net((x - self.mean) / self.std).squeeze(-1)
 
@@ -112,6 +122,10 @@ class AIRLShaped(nn.Module):
         self.d, self.gamma = d, gamma
         self.g = Normalized(mean[:d], std[:d], hidden)
         self.h = Normalized(mean[:d], std[:d], hidden)
+
+    @property
+    def input_scale(self) -> torch.Tensor:
+        return torch.cat([self.g.std, self.g.std])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         s, s_next = x[..., : self.d], x[..., self.d :]
@@ -129,9 +143,14 @@ def lsq_loss(expert_out: torch.Tensor, policy_out: torch.Tensor) -> torch.Tensor
 
 
 def gradient_penalty(fn: nn.Module, x: torch.Tensor) -> torch.Tensor:
-    """E[|grad_x fn(x)|^2]: zero exactly when fn is flat around the samples."""
+    """E[|grad_z fn|^2] with z the normalised input (z = (x - mean) / std, so grad_z = std * grad_x): zero exactly
+    when fn is flat around the samples, and a weight of 10 means what it means in the papers, whatever the units
+    of the state."""
     x = x.detach().requires_grad_(True)
     (grad,) = torch.autograd.grad(fn(x).sum(), x, create_graph=True)
+    scale = getattr(fn, "input_scale", None)
+    if scale is not None:
+        grad = grad * scale
     return grad.square().sum(-1).mean()
 
 
@@ -161,7 +180,7 @@ class AdversarialReward:
         self.features = Features(config.features, obs_dim, act_dim, config.window)
         self.expert = torch.cat([self.features.from_trajectory(t) for t in expert])
         self.expert_act = torch.cat([t["act"].float() for t in expert]) if config.loss == "airl" else None
-        mean, std = self.expert.mean(0), self.expert.std(0).clamp(min=1e-3)
+        mean, std = self.expert.mean(0), self.expert.std(0).clamp(min=STD_FLOOR)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             if config.loss == "airl":
