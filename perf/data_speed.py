@@ -70,7 +70,9 @@ def main() -> None:
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp())
     try:
-        rollout(TASKS[0], 0, 0, 0.0), rollout(TASKS[1], 0, 0, 0.0)  # build envs outside the timings
+        # outside the timings: build the envs and import LeRobot's dataset modules (a one-off ~10 s per process)
+        rollout(TASKS[0], 0, 0, 0.0), rollout(TASKS[1], 0, 0, 0.0)
+        import lerobot.datasets.compute_stats, lerobot.datasets.utils  # noqa: E401, F401
         frames, t_bare = timed(lambda: bare_loop(args.episodes))
         recipe = ScriptedRecipe(tasks=TASKS, episodes=args.episodes)
         _, t_conv1 = timed(lambda: convert_scripted(recipe, tmp / "w1", workers=1, progress=False))
