@@ -102,7 +102,7 @@ def save_policy(policy, directory: Path, submission: Submission) -> PolicyRef:
 
 def run_cell(
     submission: Submission, suite: Suite, task: str, seed: int, workers: int = 1,
-    results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE, threads: int = 1,
+    results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE, threads: int = 1, progress: bool = False,
 ) -> dict[str, Any]:
     """Train and evaluate one cell; returns the result record (also written to disk).
 
@@ -112,7 +112,9 @@ def run_cell(
     torch.set_num_threads(threads)
     dataset = ensure_demos(demo_recipe(suite, task, with_actions=submission.uses_actions), cache)
     demos = load_demos(dataset, with_actions=submission.uses_actions)
-    make_env, counter = training_env_factory(task, suite.demos.seed, suite.budget, seed)
+    bar = tqdm(total=suite.budget, desc=f"  train {task} seed {seed}", unit="step", leave=False,
+               disable=not progress or suite.budget == 0, miniters=500, mininterval=2.0)
+    make_env, counter = training_env_factory(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update())
     result_file = result_path(results_dir, suite.name, submission.name, task, seed)
     final_dir = result_file.with_suffix(".policy")
     workdir = final_dir.with_name(f".{final_dir.name}.partial")
@@ -124,6 +126,7 @@ def run_cell(
     start = time.perf_counter()
     policy = method.train(demos, make_env, suite.budget, seed, log)
     train_time = time.perf_counter() - start
+    bar.close()
     ref = save_policy(policy, workdir / "policy", submission)
     start = time.perf_counter()
     episodes = evaluate(ref, task, suite.evaluation.goal_seed, list(range(suite.evaluation.episodes)), workers, f"submission '{submission.name}'")
@@ -189,5 +192,5 @@ def run_grid(
     bar = tqdm(todo, desc=f"{submission.name} on {suite.name}", unit="cell", disable=not progress)
     for task, seed in bar:
         bar.set_postfix_str(f"{task} seed {seed}")
-        records.append(run_cell(submission, suite, task, seed, workers, results_dir, cache, threads))
+        records.append(run_cell(submission, suite, task, seed, workers, results_dir, cache, threads, progress))
     return records

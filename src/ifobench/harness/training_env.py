@@ -18,14 +18,19 @@ from ifobench.harness.errors import BudgetExceeded
 
 
 class StepCounter:
-    def __init__(self, budget: int):
+    """Counts training steps against the budget; ``on_step`` (e.g. a progress bar's update) sees each step."""
+
+    def __init__(self, budget: int, on_step: Callable[[int], None] | None = None):
         self.budget = budget
         self.used = 0
+        self.on_step = on_step
 
     def take(self) -> None:
         if self.used >= self.budget:
             raise BudgetExceeded(f"training stepped past its budget of {self.budget} environment steps")
         self.used += 1
+        if self.on_step is not None:
+            self.on_step(self.used)
 
 
 class BudgetedEnv(gym.Wrapper):
@@ -47,9 +52,11 @@ class BudgetedEnv(gym.Wrapper):
         return obs, 0.0, terminated, truncated, {}
 
 
-def training_env_factory(task: str, goal_seed: int, budget: int, seed: int) -> tuple[Callable[[], gym.Env], StepCounter]:
+def training_env_factory(
+    task: str, goal_seed: int, budget: int, seed: int, on_step: Callable[[int], None] | None = None
+) -> tuple[Callable[[], gym.Env], StepCounter]:
     """``make_env`` for a method, and the counter all its envs share."""
-    counter = StepCounter(budget)
+    counter = StepCounter(budget, on_step)
     made = [0]
 
     def make_env() -> gym.Env:
