@@ -210,3 +210,19 @@ def test_killed_grid_resumes_without_losing_or_duplicating(tmp_path, cache):
     assert not list(results.rglob("*.partial*"))
     cells = {(json.loads(p.read_text())["task"], json.loads(p.read_text())["seed"]) for p in after}
     assert cells == {(t, s) for t in ("reach-v3", "drawer-close-v3") for s in (0, 1)}
+
+
+def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, cache):
+    from ifobench.harness.reproduce import reproduce
+
+    sub = load_submission(REPO / "baselines" / "random")
+    run_cell(sub, load_suite("smoke"), "reach-v3", 4, results_dir=tmp_path, cache=cache)
+    path = tmp_path / "smoke/random/reach-v3/seed-4.json"
+    assert reproduce(path).reproduced
+    retrained = reproduce(path, retrain=True, tolerance=0.0)
+    assert retrained.reproduced and "reproduces exactly" in retrained.summary
+    record = json.loads(path.read_text())
+    record["evaluation"]["episodes"][0]["episode_return"] += 1.0
+    path.write_text(json.dumps(record))
+    changed = reproduce(path)
+    assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
