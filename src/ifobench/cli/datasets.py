@@ -142,7 +142,10 @@ def _cards(args: argparse.Namespace) -> dict:
 
 
 def _list(args: argparse.Namespace) -> int:
-    for card in _cards(args).values():
+    found = _cards(args)
+    if not found:
+        print("no dataset cards yet (see datasets/README.md for the card format)")
+    for card in found.values():
         where = card.location + (f"@{card.revision}" if card.revision else "")
         print(f"{card.name:<28} {card.size / 1e6:9.1f} MB  {card.license:<12} {card.kind}:{where}")
         print(f"{'':<28} {card.description}")
