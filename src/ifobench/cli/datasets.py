@@ -95,28 +95,26 @@ def _convert_scripted(args: argparse.Namespace) -> int:
 
 
 def _convert_video(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from ifobench.converters.video import VideoConfig, convert_video
-    from ifobench.data.atomic import check_output_dir
 
-    config = VideoConfig.load(args.config)
-    check_output_dir(Path(args.out))
-    out = convert_video(args.videos, config, args.out)
-    _print_summary(out)
-    _print_inputs(out)
-    return 0
+    return _convert_configured(args, VideoConfig.load, convert_video, args.videos)
 
 
 def _convert_mcap(args: argparse.Namespace) -> int:
+    from ifobench.converters.mcap import McapConfig, convert_mcap
+
+    return _convert_configured(args, McapConfig.load, convert_mcap, args.files)
+
+
+def _convert_configured(args: argparse.Namespace, load_config, convert, inputs: list[str]) -> int:
+    """Converters driven by a config file: load and check it and ``--out`` first, then convert and report."""
     from pathlib import Path
 
-    from ifobench.converters.mcap import McapConfig, convert_mcap
     from ifobench.data.atomic import check_output_dir
 
-    config = McapConfig.load(args.config)
+    config = load_config(args.config)
     check_output_dir(Path(args.out))
-    out = convert_mcap(args.files, config, args.out)
+    out = convert(inputs, config, args.out)
     _print_summary(out)
     _print_inputs(out)
     return 0
