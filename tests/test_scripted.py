@@ -125,7 +125,7 @@ def test_interrupted_conversion_leaves_nothing(tmp_path):
     while time.time() < deadline and not any(tmp_path.glob(".out.partial-*/data")):
         time.sleep(0.2)
     assert proc.poll() is None, proc.stderr.read()
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGTERM)  # SIGINT is ignored by processes started in the background by a shell
     proc.wait(timeout=60)
     assert proc.returncode != 0
     assert list(tmp_path.iterdir()) == []
