@@ -57,15 +57,9 @@ class McapConfig:
         slots = []
         for entry in root.tables("state"):
             entry.check_unknown({"topic", "field", "size"})
-            size = entry.get("size", int)
-            if size < 1:
-                raise entry.error("size", f"must be at least 1, got {size}")
-            slots.append(TopicField(entry.get("topic", str), entry.get("field", str), size))
-        fps = root.get("fps", int)
-        if fps <= 0:
-            raise root.error("fps", f"must be positive, got {fps}")
+            slots.append(TopicField(entry.get("topic", str), entry.get("field", str), entry.positive("size", kind=int)))
         return cls(
-            fps=fps,
+            fps=root.positive("fps", kind=int),
             task=root.get("task", str),
             slots=tuple(slots),
             gaps=GapPolicy.from_table(root),

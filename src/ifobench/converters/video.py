@@ -88,11 +88,8 @@ class VideoConfig:
             if lengths.setdefault(marker, length) != length:
                 raise entry.error("length", f"marker {marker} was given another length before ({lengths[marker]})")
             slots.append(Slot(marker, entry.get("field", str, choices=tuple(FIELDS))))
-        fps = root.get("fps", int)
-        if fps <= 0:
-            raise root.error("fps", f"must be positive, got {fps}")
         return cls(
-            fps=fps,
+            fps=root.positive("fps", kind=int),
             task=root.get("task", str),
             dictionary=dictionary,
             camera_matrix=tuple(map(tuple, matrix.tolist())),

@@ -54,8 +54,9 @@ class Table:
             raise self.error(key, f"{value!r} is not one of {', '.join(map(repr, choices))}")
         return value
 
-    def positive(self, key: str, default: Any = _REQUIRED) -> float:
-        value = self.get(key, float, default)
+    def positive(self, key: str, default: Any = _REQUIRED, kind: type = float) -> Any:
+        """A number > 0 (``kind`` int or float)."""
+        value = self.get(key, kind, default)
         if value is not None and value <= 0:
             raise self.error(key, f"must be positive, got {value}")
         return value
