@@ -10,14 +10,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-
-def mlp(sizes: list[int], activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for i in range(len(sizes) - 1):
-        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
-        if i < len(sizes) - 2:
-            layers.append(activation())
-    return nn.Sequential(*layers)
+from ifobench.rl.networks import mlp
 
 
 class MLPPolicy(nn.Module):
@@ -26,7 +19,7 @@ class MLPPolicy(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden: list[int]):
         super().__init__()
         self.config = {"obs_dim": obs_dim, "act_dim": act_dim, "hidden": list(hidden)}
-        self.net = mlp([obs_dim, *hidden, act_dim])
+        self.net = mlp(obs_dim, tuple(hidden), act_dim)
         self.register_buffer("obs_mean", torch.zeros(obs_dim))
         self.register_buffer("obs_std", torch.ones(obs_dim))
 
