@@ -7,6 +7,12 @@ the wiring: demos to expert trajectories, hyperparameters to configs, the harnes
 from __future__ import annotations
 
 import dataclasses
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -14,7 +20,7 @@ import torch
 
 from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
-from ifobench.harness.runner import run_cell
+from ifobench.harness.runner import run_cell, run_grid
 from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
 from ifobench.rl.imitation import expert_trajectories
@@ -75,3 +81,54 @@ def test_paper_fixed_and_unknown_hyperparameters_are_refused():
         wrong = dataclasses.replace(submission, hyperparameters={"discriminator": bad})
         with pytest.raises(ProtocolError, match=f"field 'hyperparameters'.*{message}"):
             wrong.make_method()
+
+
+RESUMABLE = """
+[hyperparameters.sac]
+hidden = [32, 32]
+batch_size = 16
+learning_starts = 500
+buffer_size = 2000
+log_every = 250
+checkpoint_every = 500
+
+[hyperparameters.discriminator]
+hidden = [32, 32]
+penalty_on = "interpolate"
+"""
+
+
+def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp_path, cache):
+    folder = tmp_path / "gaifo"
+    shutil.copytree(REPO / "baselines" / "gaifo", folder)
+    header = (folder / "submission.toml").read_text().split("[hyperparameters")[0]
+    (folder / "submission.toml").write_text(header + RESUMABLE)
+    suite_file = tmp_path / "tiny.toml"
+    suite_file.write_text(SUITE.replace("budget = 600", "budget = 1500").replace("checkpoints = 1", "checkpoints = 3"))
+    results = tmp_path / "res"
+    cmd = [sys.executable, "-m", "ifobench.cli", "bench", "run", str(folder), "--suite", str(suite_file),
+           "--results", str(results), "--cache", str(cache)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    state = results / "tiny-adversarial/gaifo/reach-v3/.seed-0.policy.partial/state/harness.json"
+    deadline = time.time() + 240
+    while time.time() < deadline and proc.poll() is None:
+        try:
+            if json.loads(state.read_text())["envs"]["used"] >= 1000:
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (results / "tiny-adversarial/gaifo/reach-v3/seed-0.json").exists()
+
+    (resumed,) = run_grid(folder, str(suite_file), results_dir=results, cache=cache, progress=False)
+    straight = run_cell(load_submission(folder), load_suite(suite_file), "reach-v3", 0,
+                        results_dir=tmp_path / "straight", cache=cache)
+    assert [s["from_env_steps"] for s in resumed["resumed"]] == [1000] and straight["resumed"] == []
+    assert resumed["env_steps"] == straight["env_steps"] == 1500
+    assert resumed["curve"] == straight["curve"] and [p["env_steps"] for p in resumed["curve"]] == [500, 1000, 1500]
+    assert resumed["evaluation"]["episodes"] == straight["evaluation"]["episodes"]
+    assert resumed["checkpoint"]["files"] == straight["checkpoint"]["files"]
+    assert not list(results.rglob("*.partial*"))

@@ -6,9 +6,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch
 
 from ifobench.rl import Batch, EnvReward, ReplayBuffer, SACConfig, SACPolicy, train_sac
+from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
 from ifobench.rl.goals import RandomGoalTask
 
 torch.set_num_threads(1)  # the 2 shared cores: one thread keeps these small tests fast under load
@@ -76,11 +78,35 @@ def test_policy_save_load_is_bit_exact(tmp_path: Path):
 
 def test_resume_continues_identically(tmp_path: Path):
     first = tmp_path / "run"
-    train_sac(PointEnv(), ToOrigin(), 100, seed=2, config=TINY, checkpoint_dir=first)
-    resumed = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY, checkpoint_dir=first)
+    train_sac(PointEnv(), ToOrigin(), 100, seed=2, config=TINY, checkpoint=first)
+    resumed = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY, checkpoint=first)
     straight = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY)
     obs = np.random.default_rng(2).uniform(-1, 1, (9, 2))
     np.testing.assert_array_equal(resumed.act(obs), straight.act(obs))
+
+
+def _discriminator_reward() -> AdversarialReward:
+    expert = [{"obs": torch.linspace(0.6, 0.0, 21)[:, None].repeat(1, 2) * torch.tensor([1.0, -1.0])}]
+    return AdversarialReward(DiscriminatorConfig(features="ss", hidden=(16, 16)), expert, 2, 2, seed=3)
+
+
+def test_resume_restores_a_learned_reward_too(tmp_path: Path):
+    """A discriminator's weights, optimiser and generator are part of the checkpoint: resuming is bit-exact."""
+    train_sac(PointEnv(), _discriminator_reward(), 100, seed=4, config=TINY, checkpoint=tmp_path / "run")
+    resumed = train_sac(PointEnv(), _discriminator_reward(), 200, seed=4, config=TINY, checkpoint=tmp_path / "run")
+    straight = train_sac(PointEnv(), _discriminator_reward(), 200, seed=4, config=TINY)
+    obs = np.random.default_rng(4).uniform(-1, 1, (9, 2))
+    np.testing.assert_array_equal(resumed.act(obs), straight.act(obs))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_a_learning_reward_without_state_is_not_checkpointed(tmp_path: Path):
+    class Forgetful(ToOrigin):
+        def update(self, batch: Batch, step: int) -> dict[str, float]:
+            return {}
+
+    with pytest.raises(ValueError, match="Forgetful learns during training but has no state"):
+        train_sac(PointEnv(), Forgetful(), 60, seed=0, config=TINY, checkpoint=tmp_path / "run")
 
 
 def test_reward_model_is_what_is_optimised():

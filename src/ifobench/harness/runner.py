@@ -4,6 +4,10 @@ Each cell: build (or reuse) the suite's demonstrations for the task, train the m
 reward-free env, save its policy (safetensors + JSON) next to the result as ``seed-<n>.policy/``, evaluate it on every
 held-out goal and write the result JSON atomically. A cell whose result exists is skipped, so an interrupted
 grid resumes where it stopped; a cell is written only when complete, so nothing is lost or counted twice.
+
+Within a cell, a method that saves resumable state (the SAC-based ones, through ``log.checkpoints``) is resumed
+from its latest save: the harness stores its own counters (steps used, goal generators, curve, clock) in the
+same atomic save, so a cell of hours survives the end of a session and continues where it was.
 """
 
 from __future__ import annotations
@@ -29,7 +33,8 @@ from ifobench.harness.errors import ProtocolError
 from ifobench.harness.results import REPO_ROOT, RESULTS_DIR, SCHEMA, read_result, result_path, run_provenance
 from ifobench.harness.submission import CHECKPOINT_SUFFIXES, Submission, load_submission
 from ifobench.harness.suite import Suite, cell_config, load_suite
-from ifobench.harness.training_env import training_env_factory
+from ifobench.harness.training_env import TrainingEnvs
+from ifobench.rl.checkpoint import CheckpointDir
 
 DEMOS_CACHE = REPO_ROOT / "cache" / "demos"
 
@@ -64,16 +69,52 @@ def curve_goals(n: int) -> list[int]:
     return sorted({round(i * N_GOALS / n) for i in range(n)})
 
 
+def cell_key(submission: Submission, suite: Suite, task: str, seed: int) -> str:
+    """What a saved training state must match to be resumed: the cell's config, the submission and the seed."""
+    cell = {"cell": suite.cell_config(task), "submission": submission.as_dict(), "seed": seed}
+    return hashlib.sha256(json.dumps(cell, sort_keys=True).encode()).hexdigest()
+
+
 class TrainingLog:
     """Given to ``train`` as ``log``: ``log(**metrics)`` records metrics; ``log.checkpoint(policy)`` lets the
-    harness measure the learning curve when the step count has passed the next curve point."""
+    harness measure the learning curve when the step count has passed the next curve point; ``log.checkpoints``
+    is where the method saves resumable state, together with the harness's own (``harness.json``)."""
 
-    def __init__(self, suite: Suite, task: str, counter, workdir: Path, submission: Submission, workers: int):
-        self.suite, self.task, self.counter = suite, task, counter
-        self.workdir, self.submission, self.workers = workdir, submission, workers
+    def __init__(self, suite: Suite, task: str, envs: TrainingEnvs, workdir: Path, submission: Submission,
+                 workers: int, key: str):
+        self.suite, self.task, self.envs, self.counter = suite, task, envs, envs.counter
+        self.workdir, self.submission, self.workers, self.key = workdir, submission, workers, key
         self.points = suite.curve_points()
         self.curve: list[dict[str, Any]] = []
         self.metrics: list[dict[str, Any]] = []
+        self.segments = [{"from_env_steps": 0, "provenance": run_provenance()}]
+        self.seconds_before = 0.0
+        self.started = time.perf_counter()
+        self.checkpoints = CheckpointDir(workdir / "state", extra=self._write_state)
+
+    def train_seconds(self) -> float:
+        return self.seconds_before + time.perf_counter() - self.started
+
+    def _write_state(self, directory: Path) -> None:
+        state = {
+            "cell": self.key, "envs": self.envs.state(), "points": self.points, "curve": self.curve,
+            "metrics": self.metrics[-50:], "segments": self.segments, "train_seconds": self.train_seconds(),
+        }
+        write_json_atomic(directory / "harness.json", state)
+
+    def resume(self) -> bool:
+        """Load the harness's side of the latest save of this same cell; False when there is none."""
+        latest = self.checkpoints.latest()
+        if latest is None or not (latest / "harness.json").is_file():
+            return False
+        state = json.loads((latest / "harness.json").read_text())
+        if state["cell"] != self.key:
+            return False
+        self.envs.load(state["envs"])
+        self.points, self.curve, self.metrics = state["points"], state["curve"], state["metrics"]
+        self.segments = [*state["segments"], {"from_env_steps": self.counter.used, "provenance": run_provenance()}]
+        self.seconds_before = state["train_seconds"]
+        return True
 
     def __call__(self, **metrics: Any) -> None:
         self.metrics.append({"env_steps": self.counter.used, **metrics})
@@ -114,18 +155,19 @@ def run_cell(
     demos = load_demos(dataset, with_actions=submission.uses_actions)
     bar = tqdm(total=suite.budget, desc=f"  train {task} seed {seed}", unit="step", leave=False,
                disable=not progress or suite.budget == 0, miniters=500, mininterval=2.0)
-    make_env, counter = training_env_factory(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update())
+    envs = TrainingEnvs(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update())
     result_file = result_path(results_dir, suite.name, submission.name, task, seed)
     final_dir = result_file.with_suffix(".policy")
     workdir = final_dir.with_name(f".{final_dir.name}.partial")
-    shutil.rmtree(workdir, ignore_errors=True)
-    log = TrainingLog(suite, task, counter, workdir, submission, workers)
-    provenance = run_provenance()
+    log = TrainingLog(suite, task, envs, workdir, submission, workers, cell_key(submission, suite, task, seed))
+    if log.resume():
+        bar.update(envs.counter.used)
+    else:
+        shutil.rmtree(workdir, ignore_errors=True)
     torch.manual_seed(seed)
     method = submission.make_method()
-    start = time.perf_counter()
-    policy = method.train(demos, make_env, suite.budget, seed, log)
-    train_time = time.perf_counter() - start
+    policy = method.train(demos, envs.make_env, suite.budget, seed, log)
+    train_time = log.train_seconds()
     bar.close()
     ref = save_policy(policy, workdir / "policy", submission)
     start = time.perf_counter()
@@ -145,7 +187,7 @@ def run_cell(
         "evaluation": {"goal_seed": suite.evaluation.goal_seed, "horizon": suite.evaluation.horizon, **summarise(episodes)},
         "curve": log.curve,
         "train_metrics": log.metrics[-50:],
-        "env_steps": counter.used,
+        "env_steps": envs.counter.used,
         "budget": suite.budget,
         "wall_time_s": {"train": round(train_time, 2), "eval": round(eval_time, 2)},
         "torch_threads": threads,
@@ -156,7 +198,8 @@ def run_cell(
             "files": {p.name: sha256_file(p) for p in sorted(final_dir.iterdir())},
         },
         "config": suite.as_dict(),
-        "provenance": provenance,
+        "provenance": log.segments[0]["provenance"],
+        "resumed": log.segments[1:],
     }
     write_json_atomic(result_file, record)
     return record

@@ -52,15 +52,28 @@ class BudgetedEnv(gym.Wrapper):
         return obs, 0.0, terminated, truncated, {}
 
 
-def training_env_factory(
-    task: str, goal_seed: int, budget: int, seed: int, on_step: Callable[[int], None] | None = None
-) -> tuple[Callable[[], gym.Env], StepCounter]:
-    """``make_env`` for a method, and the counter all its envs share."""
-    counter = StepCounter(budget, on_step)
-    made = [0]
+class TrainingEnvs:
+    """``make_env`` for a method, the counter all its envs share, and their state for a resumed cell (steps used,
+    each env's goal generator)."""
 
-    def make_env() -> gym.Env:
-        made[0] += 1
-        return BudgetedEnv(MetaWorldTask(task, goal_seed), counter, seed=seed * 1000 + made[0])
+    def __init__(self, task: str, goal_seed: int, budget: int, seed: int,
+                 on_step: Callable[[int], None] | None = None):
+        self.task, self.goal_seed, self.seed = task, goal_seed, seed
+        self.counter = StepCounter(budget, on_step)
+        self.envs: list[BudgetedEnv] = []
+        self._restore: list[dict[str, Any]] = []
 
-    return make_env, counter
+    def make_env(self) -> gym.Env:
+        env = BudgetedEnv(MetaWorldTask(self.task, self.goal_seed), self.counter, seed=self.seed * 1000 + len(self.envs) + 1)
+        if len(self._restore) > len(self.envs):
+            env._goals.bit_generator.state = self._restore[len(self.envs)]
+        self.envs.append(env)
+        return env
+
+    def state(self) -> dict[str, Any]:
+        return {"used": self.counter.used, "goal_generators": [e._goals.bit_generator.state for e in self.envs]}
+
+    def load(self, state: dict[str, Any]) -> None:
+        """Continue from ``state``: the steps already used, and the goal generators of envs made from now on."""
+        self.counter.used = state["used"]
+        self._restore = state["goal_generators"]

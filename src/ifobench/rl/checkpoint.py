@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,3 +49,36 @@ def load_optimizer_state(
             index, field = key[len(prefix) :].split(".", 1)
             slots.setdefault(int(index), {})[field] = value
     optimizer.load_state_dict({"state": slots, "param_groups": groups})
+
+
+class CheckpointDir:
+    """The latest resumable state of a training run, in one directory that is replaced atomically.
+
+    ``save(write)`` lets ``write`` fill a fresh sibling ``<name>.tmp``, adds ``extra`` (e.g. the harness's own
+    counters, so that both always describe the same step) and swaps it in; a process killed at any moment leaves
+    either the previous state or the new one, never a mix.
+    """
+
+    def __init__(self, path: str | Path, extra: Callable[[Path], None] | None = None):
+        self.path = Path(path)
+        self.extra = extra
+        self._tmp = self.path.with_name(self.path.name + ".tmp")
+        self._old = self.path.with_name(self.path.name + ".old")
+
+    def latest(self) -> Path | None:
+        """The directory of the last completed save, or None."""
+        if not self.path.exists() and self._old.exists():
+            self._old.rename(self.path)
+        return self.path if self.path.exists() else None
+
+    def save(self, write: Callable[[Path], None]) -> None:
+        shutil.rmtree(self._tmp, ignore_errors=True)
+        self._tmp.mkdir(parents=True)
+        write(self._tmp)
+        if self.extra is not None:
+            self.extra(self._tmp)
+        if self.path.exists():
+            shutil.rmtree(self._old, ignore_errors=True)
+            self.path.rename(self._old)
+        self._tmp.rename(self.path)
+        shutil.rmtree(self._old, ignore_errors=True)

@@ -16,12 +16,13 @@ Convention: the discriminator's output ``D`` is the probability that a sample co
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ifobench.rl.checkpoint import load_optimizer_state, optimizer_state
 from ifobench.rl.networks import mlp
 from ifobench.rl.replay import Batch, ReplayBuffer
 
@@ -120,8 +121,8 @@ class AIRLShaped(nn.Module):
         super().__init__()
         d = len(mean) // 2
         self.d, self.gamma = d, gamma
-        self.g = Normalized(mean[:d], std[:d], hidden)
-        self.h = Normalized(mean[:d], std[:d], hidden)
+        self.g = Normalized(mean[:d].clone(), std[:d].clone(), hidden)
+        self.h = Normalized(mean[:d].clone(), std[:d].clone(), hidden)
 
     @property
     def input_scale(self) -> torch.Tensor:
@@ -227,6 +228,18 @@ class AdversarialReward:
         (loss + 0.5 * c.grad_penalty * penalty).backward()
         self.optimizer.step()
         return {"disc_loss": float(loss.detach()), "grad_penalty": float(penalty.detach())}
+
+    def state(self) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """Discriminator, optimiser and generator, for a resumable checkpoint."""
+        tensors = {f"net.{k}": v for k, v in self.net.state_dict().items()}
+        opt_tensors, groups = optimizer_state("opt", self.optimizer)
+        tensors.update(opt_tensors, generator=self.generator.get_state())
+        return tensors, {"opt": groups}
+
+    def load(self, tensors: dict[str, torch.Tensor], meta: dict[str, Any]) -> None:
+        self.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+        load_optimizer_state("opt", self.optimizer, tensors, meta["opt"])
+        self.generator.set_state(tensors["generator"])
 
     def reward(self, batch: Batch) -> torch.Tensor:
         x = self.features.from_batch(batch, self.replay)

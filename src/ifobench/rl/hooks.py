@@ -27,6 +27,8 @@ class RewardModel(Protocol):
     - ``bind(agent, replay)``: called once before training, for rewards that need the policy (AIRL's
       ``log pi(a|s)``, via ``agent.log_prob``) or the replay (windows of past states).
     - ``uses_env_reward: bool``: store the environment's reward as ``batch["env_reward"]``.
+    - ``state() -> (tensors, meta)`` and ``load(tensors, meta)``: what a resumable checkpoint must hold (required
+      of a model with ``update``; conditioners and relabellings that keep state offer the same pair).
     """
 
     def reward(self, batch: Batch) -> torch.Tensor:

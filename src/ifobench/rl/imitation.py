@@ -44,7 +44,8 @@ def expert_trajectories(demos: Demos, with_actions: bool) -> list[Trajectory]:
 
 class HarnessLog:
     """The harness's ``log`` as ``train_sac``'s ``log(step, metrics, policy)``: forwards the metrics and offers
-    the policy to ``log.checkpoint`` (the harness evaluates it only when a learning-curve point is due)."""
+    the policy to ``log.checkpoint`` (the harness evaluates it only when a learning-curve point is due).
+    ``log.checkpoints``, when the harness offers one, is where training saves its resumable state."""
 
     def __init__(self, log: Any):
         self.log = log
@@ -101,4 +102,5 @@ class AdversarialImitation:
         config = self.sac_config
         if "num_threads" not in self.sac:
             config = dataclasses.replace(config, num_threads=torch.get_num_threads())
-        return train_sac(env, reward, budget, seed, config, log=HarnessLog(log))
+        checkpoint = getattr(log, "checkpoints", None)
+        return train_sac(env, reward, budget, seed, config, log=HarnessLog(log), checkpoint=checkpoint)

@@ -23,7 +23,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ifobench.rl.checkpoint import load_checkpoint, load_optimizer_state, optimizer_state, save_checkpoint
+from ifobench.rl.checkpoint import (
+    CheckpointDir,
+    load_checkpoint,
+    load_optimizer_state,
+    optimizer_state,
+    save_checkpoint,
+)
 from ifobench.rl.hooks import Conditioner, RewardModel, Relabel, bind
 from ifobench.rl.networks import Actor, TwinCritic
 from ifobench.rl.normalizer import CLIP, RunningNorm
@@ -214,11 +220,38 @@ class SACPolicy:
 LogFn = Callable[[int, dict[str, float], SACPolicy], None]
 
 
-def _save(directory: Path, agent: SACAgent, replay: ReplayBuffer, step: int, config: SACConfig) -> None:
+def _stateful_parts(parts: dict[str, Any]) -> dict[str, Any]:
+    """The method's parts whose state a checkpoint must hold (``state()`` / ``load(tensors, meta)``); a part that
+    learns (has ``update``) but cannot be saved would resume wrong, so it is refused."""
+    stateful = {}
+    for name, part in parts.items():
+        if part is None:
+            continue
+        if hasattr(part, "state"):
+            stateful[name] = part
+        elif hasattr(part, "update"):
+            raise ValueError(f"{type(part).__name__} learns during training but has no state() to checkpoint")
+    return stateful
+
+
+def _save(directory: Path, agent: SACAgent, replay: ReplayBuffer, parts: dict[str, Any], step: int,
+          config: SACConfig) -> None:
     tensors, meta = agent.state()
     tensors.update(replay.state())
+    for name, part in parts.items():
+        part_tensors, meta[name] = part.state()
+        tensors.update({f"{name}/{k}": v for k, v in part_tensors.items()})
     meta.update(step=step, config=dataclasses.asdict(config))
-    save_checkpoint(directory, tensors, meta)
+    save_checkpoint(directory / "sac", tensors, meta)
+
+
+def _load(directory: Path, agent: SACAgent, replay: ReplayBuffer, parts: dict[str, Any]) -> int:
+    tensors, meta = load_checkpoint(directory / "sac")
+    agent.load(tensors, meta)
+    replay.load(tensors)
+    for name, part in parts.items():
+        part.load({k[len(name) + 1 :]: v for k, v in tensors.items() if k.startswith(name + "/")}, meta[name])
+    return meta["step"]
 
 
 def train_sac(
@@ -230,14 +263,15 @@ def train_sac(
     log: LogFn | None = None,
     conditioner: Conditioner | None = None,
     relabel: Relabel | None = None,
-    checkpoint_dir: str | Path | None = None,
+    checkpoint: CheckpointDir | str | Path | None = None,
 ) -> SACPolicy:
     """Train SAC on ``reward_model``'s reward for exactly ``budget`` env steps, one gradient step per env step.
 
-    ``env.reset()`` without options picks the training goal; the env's reward is ignored. With ``checkpoint_dir``,
-    a checkpoint is written at episode ends every ``config.checkpoint_every`` steps and at the end, and training
-    resumes from it when one is there (bit-exactly, given an env whose resets are deterministic; a checkpoint
-    taken mid-episode at the end of the budget resumes at a fresh episode).
+    ``env.reset()`` without options picks the training goal; the env's reward is ignored. With ``checkpoint``,
+    the agent, replay and every stateful part (reward model, conditioner, relabelling) are saved at episode ends
+    every ``config.checkpoint_every`` steps and at the end, and training resumes from the latest save when there
+    is one (bit-exactly, given an env whose resets are deterministic; a save taken mid-episode at the end of the
+    budget resumes at a fresh episode).
     """
     config = config or SACConfig()
     torch.set_num_threads(config.num_threads)
@@ -250,12 +284,12 @@ def train_sac(
         extra["env_reward"] = 1
     replay = ReplayBuffer(config.buffer_size, obs_dim, act_dim, extra)
     step, last_checkpoint = 0, 0
-    directory = Path(checkpoint_dir) if checkpoint_dir is not None else None
-    if directory is not None and (directory / "meta.json").exists():
-        tensors, meta = load_checkpoint(directory)
-        agent.load(tensors, meta)
-        replay.load(tensors)
-        step = last_checkpoint = meta["step"]
+    if checkpoint is not None and not isinstance(checkpoint, CheckpointDir):
+        checkpoint = CheckpointDir(checkpoint)
+    parts = _stateful_parts({"reward": reward_model, "conditioner": conditioner, "relabel": relabel})
+    latest = checkpoint.latest() if checkpoint is not None else None
+    if latest is not None:
+        step = last_checkpoint = _load(latest, agent, replay, parts)
         if replay.episode_steps:
             replay.end_episode()
             agent.norm.freeze()
@@ -292,13 +326,13 @@ def train_sac(
         if terminated or truncated:
             replay.end_episode()
             agent.norm.freeze()
-            if directory is not None and step - last_checkpoint >= config.checkpoint_every:
-                _save(directory, agent, replay, step, config)
+            if checkpoint is not None and step - last_checkpoint >= config.checkpoint_every:
+                checkpoint.save(lambda d: _save(d, agent, replay, parts, step, config))
                 last_checkpoint = step
             if step < budget:
                 obs, _ = env.reset()
                 agent.norm.update(obs)
                 z = conditioner.sample(obs) if conditioner is not None else None
-    if directory is not None and last_checkpoint < step:
-        _save(directory, agent, replay, step, config)
+    if checkpoint is not None and last_checkpoint < step:
+        checkpoint.save(lambda d: _save(d, agent, replay, parts, step, config))
     return agent.policy()
