@@ -4,7 +4,10 @@ Trains on random goals of goal seed 0 and evaluates the deterministic policy on 
 seed (2027); an episode succeeds if ``info["success"]`` is ever true. Goal: at least 90% within 100k steps on
 reach-v3. Takes long (run it in the background):
 
-    nohup .venv/bin/python perf/sac_sanity.py --threads 1 > /tmp/sac_sanity.log 2>&1 &
+    nohup .venv/bin/python perf/sac_sanity.py --threads 1 --checkpoint cache/sanity >> /tmp/sac_sanity.log 2>&1 &
+
+With ``--checkpoint`` a stopped run continues from its latest save (every 10k steps) when started again (not
+bit-exactly: the training-goal generator starts afresh).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=10_000, help="env steps between evaluations")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--checkpoint", help="directory for resumable state (resumes from it when present)")
     args = parser.parse_args()
     eval_env = MetaWorldTask(args.task, goal_seed=EVAL_GOAL_SEED)
     start = time.perf_counter()
@@ -50,7 +54,8 @@ def main() -> None:
         print(f"step {step:7d}  success {rate:5.0%}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
 
     config = SACConfig(num_threads=args.threads, log_every=args.eval_every)
-    train_sac(RandomGoalTask(args.task, goal_seed=0, seed=args.seed), EnvReward(), args.steps, args.seed, config, log)
+    env = RandomGoalTask(args.task, goal_seed=0, seed=args.seed)
+    train_sac(env, EnvReward(), args.steps, args.seed, config, log, checkpoint=args.checkpoint)
 
 
 if __name__ == "__main__":
