@@ -3,7 +3,9 @@
 Settings: reach-v3 with Meta-World's dense reward, random goal per episode, 256x256 MLPs, batch 256, one gradient
 step per env step, the given torch thread count, no observation normalisation (SB3 has none). Only the steps after
 ``learning_starts`` are timed (those are the ones with updates). Runs alternate (SB3, ours, SB3, ours, ...) so that
-load from other processes hits both alike.
+load from other processes hits both alike. Each pair also prints the arithmetic ceiling: the multiply-adds of one
+update divided by the float32 GEMM rate measured on this machine at the update's own shapes, i.e. the steps/s no
+implementation of these settings can exceed here.
 
     .venv/bin/python perf/sac_speed.py --steps 3000 --learning-starts 1000 --repeats 1
 """
@@ -49,6 +51,31 @@ def sb3(steps: int, learning_starts: int, threads: int, seed: int) -> float:
     return steps / (time.perf_counter() - clock.start)
 
 
+def update_flops(obs_dim: int = 39, act_dim: int = 4, hidden: int = 256, batch: int = 256) -> float:
+    """FLOPs of the matrix products in one SAC update (actor on s and s', twin critics forward and backward).
+
+    One forward of an MLP in -> h -> h -> out costs 2 B (in h + h h + h out); a backward costs twice its forward,
+    except where only input gradients are needed (the critics in the actor loss: once).
+    """
+    actor = 2 * batch * (obs_dim * hidden + hidden * hidden + hidden * 2 * act_dim)
+    critic = 2 * 2 * batch * ((obs_dim + act_dim) * hidden + hidden * hidden + hidden)
+    forwards = 2 * actor + 3 * critic  # actor(s), actor(s'); target critics, critics, critics at pi(s)
+    backwards = 2 * critic + critic + 2 * actor  # critic loss; actor loss through the critics; actor
+    return forwards + backwards
+
+
+def gemm_rate(threads: int, size: int = 256, repeats: int = 200) -> float:
+    """float32 GFLOP/s of a size x size x size matrix product with ``threads`` torch threads."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    for _ in range(10):
+        a @ b
+    start = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2 * size**3 * repeats / (time.perf_counter() - start) / 1e9
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000, help="timed env steps (each with one gradient step)")
@@ -59,7 +86,10 @@ def main() -> None:
     for r in range(args.repeats):
         a = sb3(args.steps, args.learning_starts, args.threads, r)
         b = ours(args.steps, args.learning_starts, args.threads, r)
-        print(f"run {r}: SB3 {a:6.1f} steps/s | ifobench {b:6.1f} steps/s | ratio {b / a:4.2f}x", flush=True)
+        rate = gemm_rate(args.threads)
+        ceiling = rate * 1e9 / update_flops()
+        print(f"run {r}: SB3 {a:6.1f} steps/s | ifobench {b:6.1f} steps/s | ratio {b / a:4.2f}x | GEMM {rate:5.1f} "
+              f"GFLOP/s -> ceiling {ceiling:5.1f} steps/s = {ceiling / a:4.2f}x SB3", flush=True)
 
 
 if __name__ == "__main__":
