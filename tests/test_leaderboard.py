@@ -46,7 +46,10 @@ def _record(submission: str, track: str, task: str, seed: int, successes: int) -
         "task": task,
         "seed": seed,
         "evaluation": {"goal_seed": 2027, "horizon": 500, **summary, "episodes": episodes},
-        "curve": [{"env_steps": 1000, **summary}],
+        "curve": [] if track == "reference" else [
+            {"env_steps": 500, **summary, "success_rate": min(1.0, 2 * summary["success_rate"])},  # then it forgets
+            {"env_steps": 1000, **summary},
+        ],
         "env_steps": 0 if track == "reference" else 1000,
         "budget": 1000,
         "wall_time_s": {"train": 10.0, "eval": 2.5},
@@ -181,3 +184,15 @@ def test_misfiled_result_is_named(tmp_path):
 def test_no_results_yet(tmp_path):
     (tmp_path / "results").mkdir()
     assert "No results yet." in build(tmp_path / "results", tmp_path / "README.md").read_text()
+
+
+def test_learning_curves_mean_over_seeds_and_the_drop_from_best(readme):
+    section = readme.split("### Learning curves")[1].split("\n\n")[1]
+    rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): [c.strip() for c in line.strip("|").split("|")[2:]]
+            for line in section.splitlines()[2:]}
+    assert section.splitlines()[0].split("|")[3:6] == [" seeds ", " 0.5k ", " 1k "]
+    # gaifo reach: rates [0.6, 0.6] at 1k after [1.0, 1.0] at 0.5k; push: [0.4, 0.2] after [0.8, 0.4]
+    assert rows[("`gaifo`", "`reach-v3`")] == ["2", "1.00", "0.60", "0.40"]
+    assert rows[("`gaifo`", "`push-v3`")] == ["2", "0.60", "0.30", "0.30"]
+    assert rows[("`bc`", "`reach-v3`")] == ["2", "1.00", "0.70", "0.30"]
+    assert not any(name in ("`expert`", "`random`") for name, _ in rows)  # references do not train

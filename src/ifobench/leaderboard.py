@@ -52,6 +52,8 @@ class Cell:
     git_commit: str | None
     git_dirty: bool
     lock_sha256: str | None
+    curve: tuple[tuple[int, float], ...] = ()
+    """(env steps, success rate on the checkpoint goals) at each learning-curve point"""
 
     @property
     def relative(self) -> Path:
@@ -144,6 +146,7 @@ def load_cell(path: Path, results_dir: Path) -> Cell:
         git_commit=get("provenance.git_commit"),
         git_dirty=bool(get("provenance.git_dirty")),
         lock_sha256=get("provenance.lock_sha256"),
+        curve=tuple((int(_field(p, "env_steps", path)), float(_field(p, "success_rate", path))) for p in get("curve")),
     )
     if cell.track not in (*TRACKS, REFERENCE):
         raise ValueError(f"{path}: field 'submission.track' is {cell.track!r}, not one of {[*TRACKS, REFERENCE]}")
@@ -296,6 +299,9 @@ def render_notes(table: SuiteTable) -> list[str]:
         f"no result or 0 on a task).",
         "- **env steps**: training environment steps per cell (evaluation steps do not count); **wall-clock s**: "
         "train + evaluation seconds per cell; both are means over the cells present.",
+        "- **Learning curves**: success on the suite's checkpoint goals (a spread subset of the 50 held-out goals) "
+        "during training, mean over the seeds present; **best − final** is the drop from the best point to the "
+        "last, mean over seeds.",
         "",
         "Papers:",
         *(f"- `{r.name}` ({r.track}): {r.paper}" for r in table.rows),
@@ -322,6 +328,27 @@ def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
     ]
 
 
+def render_curves(table: SuiteTable) -> list[str]:
+    """Learning curves of every trained submission: success on the checkpoint goals at each curve point, mean over
+    the seeds present, and ``best - final`` (mean over seeds), a simple measure of how much training forgets."""
+    curves: dict[tuple[str, str], list[Cell]] = {}
+    for cell in table.cells:
+        if cell.curve:
+            curves.setdefault((cell.submission, cell.task), []).append(cell)
+    if not curves:
+        return []
+    steps = sorted({s for cells in curves.values() for c in cells for s, _ in c.curve})
+    header = ["submission", "task", "seeds", *(f"{s / 1000:g}k" for s in steps), "best − final"]
+    lines = ["### Learning curves", "", "| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    for (submission, task), cells in sorted(curves.items(), key=lambda kv: (kv[0][0], table.tasks.index(kv[0][1]))):
+        points = [dict(c.curve) for c in cells]
+        means = [np.mean([p[s] for p in points if s in p]) if any(s in p for p in points) else None for s in steps]
+        drop = np.mean([max(p.values()) - p[max(p)] for p in points])
+        row = [f"`{submission}`", f"`{task}`", str(len(cells)), *(MISSING if m is None else f"{m:.2f}" for m in means)]
+        lines.append("| " + " | ".join([*row, f"{drop:.2f}"]) + " |")
+    return [*lines, ""]
+
+
 def render(tables: list[SuiteTable], results_label: str) -> str:
     """The whole leaderboard: per suite, the ``ifo`` table, then the ``oracle`` table, then the notes."""
     lines = ["# ifobench leaderboard", "", f"Written by `ifobench leaderboard build` from `{results_label}`.", ""]
@@ -332,7 +359,7 @@ def render(tables: list[SuiteTable], results_label: str) -> str:
         ranking = ranked(table)
         for track in TRACKS:
             lines += render_track(table, ranking, track)
-        lines += render_notes(table) + render_provenance(table, results_label)
+        lines += render_curves(table) + render_notes(table) + render_provenance(table, results_label)
     return "\n".join(lines)
 
 
