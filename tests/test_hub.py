@@ -1,8 +1,10 @@
-"""Hub converter: a small local dataset with lerobot/metaworld_mt50's schema, served by a hub on 127.0.0.1."""
+"""Hub converter: a small local dataset with lerobot/metaworld_mt50's schema (plus a camera stored as video, as
+other LeRobot datasets do), served by a hub on 127.0.0.1."""
 
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import datasets
@@ -17,15 +19,23 @@ from ifobench.data.loader import load_demos
 REPO_ID = "lerobot/metaworld_mt50"
 EPISODES, FRAMES = 3, 12
 TASKS = ("Reach the goal", "Push the puck to the goal")
+IMAGE, VIDEO = "observation.image", "observation.images.corner"
+IMAGE_SHAPE, VIDEO_SHAPE = (16, 16, 3), (32, 48, 3)
 
 
 def environment_state(episode: int, frame: int) -> np.ndarray:
     return (np.arange(39) * 0.01 + episode + frame * 0.001).astype(np.float32)
 
 
+def picture(episode: int, frame: int, shape: tuple[int, int, int]) -> np.ndarray:
+    """A flat colour that tells frames apart (20 levels of red per frame) and survives lossy video coding."""
+    return np.broadcast_to(np.array([10 + 20 * frame, 30 + 60 * episode, 128], np.uint8), shape).copy()
+
+
 @pytest.fixture(scope="module")
 def mt50_like(tmp_path_factory) -> Path:
-    """Built with LeRobot's own writer: the schema of lerobot/metaworld_mt50, images embedded, tiny."""
+    """Built with LeRobot's own writer: the schema of lerobot/metaworld_mt50 (images embedded in the parquet
+    files), plus a video feature that LeRobot encodes with PyAV into ``videos/``; tiny."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root = tmp_path_factory.mktemp("hub") / "metaworld_mt50"
@@ -36,9 +46,10 @@ def mt50_like(tmp_path_factory) -> Path:
         "action": vector(4),
         "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
         "next.success": {"dtype": "bool", "shape": (1,), "names": None},
-        "observation.image": {"dtype": "image", "shape": (16, 16, 3), "names": ["height", "width", "channels"]},
+        IMAGE: {"dtype": "image", "shape": IMAGE_SHAPE, "names": ["height", "width", "channels"]},
+        VIDEO: {"dtype": "video", "shape": VIDEO_SHAPE, "names": ["height", "width", "channels"]},
     }
-    dataset = LeRobotDataset.create(REPO_ID, fps=80, features=features, root=root, use_videos=False)
+    dataset = LeRobotDataset.create(REPO_ID, fps=80, features=features, root=root, use_videos=True)
     rng = np.random.default_rng(0)
     # LeRobot 0.4.4 hands (1,)-shaped floats to datasets' Value.encode_example, whose float() of a 1-element
     # array NumPy 2.4 refuses; unwrap them for this fixture only
@@ -54,7 +65,8 @@ def mt50_like(tmp_path_factory) -> Path:
                 "action": rng.uniform(-25, 25, 4).astype(np.float32),
                 "next.reward": np.array([frame / 10], np.float32),
                 "next.success": np.array([frame == FRAMES - 1]),
-                "observation.image": rng.integers(0, 255, (16, 16, 3), dtype=np.uint8),
+                IMAGE: picture(episode, frame, IMAGE_SHAPE),
+                VIDEO: picture(episode, frame, VIDEO_SHAPE),
                 "task": TASKS[episode % 2],
             })
         dataset.save_episode()
@@ -83,7 +95,7 @@ def test_hub_download_keeps_environment_state(hub, mt50_like, tmp_path):
     dataset = assert_sound(out)
     assert dataset.meta.fps == 80 and dataset.meta.total_episodes == EPISODES
     assert set(dataset.meta.features) >= {"observation.state", "next.success"}
-    assert not {"action", "observation.image", "observation.environment_state"} & set(dataset.meta.features)
+    assert not {"action", IMAGE, VIDEO, "observation.environment_state"} & set(dataset.meta.features)
     demos = load_demos(out)
     assert demos.states.shape == (EPISODES * FRAMES, 39)
     assert np.allclose(demos.states[FRAMES + 2].numpy(), environment_state(1, 2))
@@ -100,7 +112,36 @@ def test_local_copy_with_actions_and_rewards(mt50_like, tmp_path):
     assert bool(item["next.success"]) and abs(float(item["next.reward"]) - (FRAMES - 1) / 10) < 1e-6
 
 
+def test_keep_images_fetches_videos_and_keeps_both_as_video(hub, mt50_like, tmp_path):
+    endpoint, requested = hub
+    out = tmp_path / "ds"
+    assert main(["datasets", "convert", "hub", REPO_ID, "--out", str(out), "--keep-images", "--endpoint", endpoint,
+                 "--cache-dir", str(tmp_path / "cache")]) == 0
+    assert any(p.startswith(f"videos/{VIDEO}/") for p in requested)
+    dataset = assert_sound(out, video_backend="pyav")
+    assert {k: dataset.meta.features[k]["dtype"] for k in (IMAGE, VIDEO)} == {IMAGE: "video", VIDEO: "video"}
+    assert json.loads((out / "meta/ifobench.json").read_text())["source"]["images_from"] == {IMAGE: "image", VIDEO: "video"}
+    errors = {IMAGE: [], VIDEO: []}
+    for index in (0, FRAMES - 1, FRAMES + 5, 3 * FRAMES - 1):
+        episode, frame = divmod(index, FRAMES)
+        item = dataset[index]
+        for key, shape in ((IMAGE, IMAGE_SHAPE), (VIDEO, VIDEO_SHAPE)):
+            got = item[key].permute(1, 2, 0).numpy() * 255
+            assert got.shape == shape
+            errors[key].append(np.abs(got - picture(episode, frame, shape)).mean())
+    print({k: f"{max(v):.2f} levels" for k, v in errors.items()})
+    # the next frame is 20 levels of red away; two round trips through 8-bit YUV 4:2:0 cost about 3 levels
+    assert max(max(v) for v in errors.values()) < 8
+
+
 def test_missing_feature_is_refused(mt50_like, tmp_path, capsys):
     out = tmp_path / "ds"
     assert_refused(["datasets", "convert", "hub", str(mt50_like), "--out", str(out), "--state-key", "observation.joints"],
                    out, capsys, str(mt50_like / "meta" / "info.json"), "no feature 'observation.joints'")
+
+
+def test_keep_images_without_the_videos_is_refused(mt50_like, tmp_path, capsys):
+    copy = shutil.copytree(mt50_like, tmp_path / "no_videos", ignore=shutil.ignore_patterns("videos"))
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(copy), "--out", str(out), "--keep-images"], out, capsys,
+                   str(copy / "videos" / VIDEO / "chunk-000" / "file-000.mp4"), "video file missing")

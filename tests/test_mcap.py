@@ -1,4 +1,5 @@
-"""MCAP converter: logs written by the test in JSON, ROS 2 (CDR) and protobuf give back the known states."""
+"""MCAP converter: logs written by the test in JSON, ROS 2 (CDR) and protobuf give back the known states, aligned
+by log time or by the messages' header stamps."""
 
 from __future__ import annotations
 
@@ -16,6 +17,8 @@ FPS, SECONDS = 20, 2.0
 JOINT_HZ, POSE_HZ = 50, 10
 START_NS = 1_700_000_000_000_000_000
 TOLERANCE = 2e-3  # linear interpolation of smooth trajectories sampled at 10 Hz
+# a delayed log's latency per topic (by rate): base + up to jitter ms; 40 ms of jitter reorders the 50 Hz joint messages
+LATENCY_MS = {JOINT_HZ: (10, 40), POSE_HZ: (80, 10)}
 
 HEADER = """================================================================================
 MSG: std_msgs/Header
@@ -58,12 +61,16 @@ def truth(t: np.ndarray) -> np.ndarray:
     return np.array([joints(x) + sum(pose(x), []) for x in t])
 
 
-def samples(hz: int):
+def samples(hz: int, delayed: bool = False):
+    """(log_time ns, header stamp, seconds) of each message; ``delayed``: logged ``LATENCY_MS`` after its stamp."""
+    base, jitter = LATENCY_MS[hz]
     for i in range(int(SECONDS * hz) + 1):
-        yield START_NS + int(i * 1e9 / hz), i / hz
+        ns = START_NS + int(i * 1e9 / hz)
+        delay_ns = int((base + jitter * (i * 7 % 5) / 4) * 1e6) if delayed else 0
+        yield ns + delay_ns, {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}, "frame_id": "world"}, i / hz
 
 
-def write_json(path: Path, episode_marks: tuple[float, ...] = ()) -> Path:
+def write_json(path: Path, episode_marks: tuple[float, ...] = (), delayed: bool = False) -> Path:
     from mcap.writer import Writer
 
     with open(path, "wb") as f:
@@ -73,11 +80,12 @@ def write_json(path: Path, episode_marks: tuple[float, ...] = ()) -> Path:
         joint_channel = writer.register_channel("/joint_states", "json", schema)
         pose_channel = writer.register_channel("/object_pose", "json", schema)
         mark_channel = writer.register_channel("/episode", "json", schema)
-        messages = [(ns, joint_channel, {"position": joints(t)}) for ns, t in samples(JOINT_HZ)]
-        for ns, t in samples(POSE_HZ):
+        messages = [(ns, joint_channel, {"header": header, "position": joints(t)})
+                    for ns, header, t in samples(JOINT_HZ, delayed)]
+        for ns, header, t in samples(POSE_HZ, delayed):
             position, orientation = pose(t)
-            messages.append((ns, pose_channel, {"pose": {"position": dict(zip("xyz", position)),
-                                                         "orientation": dict(zip("xyzw", orientation))}}))
+            messages.append((ns, pose_channel, {"header": header, "pose": {"position": dict(zip("xyz", position)),
+                                                                           "orientation": dict(zip("xyzw", orientation))}}))
         messages += [(START_NS + int(t * 1e9), mark_channel, {"start": True}) for t in episode_marks]
         for ns, channel, message in sorted(messages, key=lambda m: m[0]):
             writer.add_message(channel, log_time=ns, publish_time=ns, data=json.dumps(message).encode())
@@ -85,18 +93,17 @@ def write_json(path: Path, episode_marks: tuple[float, ...] = ()) -> Path:
     return path
 
 
-def write_ros2(path: Path) -> Path:
+def write_ros2(path: Path, delayed: bool = False) -> Path:
     from mcap_ros2.writer import Writer
 
     with open(path, "wb") as f:
         writer = Writer(f)
         joint_schema = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
         pose_schema = writer.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_STAMPED)
-        header = {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "world"}
-        for ns, t in samples(JOINT_HZ):
+        for ns, header, t in samples(JOINT_HZ, delayed):
             writer.write_message("/joint_states", joint_schema, {"header": header, "name": ["a", "b", "c"],
                                  "position": joints(t), "velocity": [], "effort": []}, log_time=ns, publish_time=ns)
-        for ns, t in samples(POSE_HZ):
+        for ns, header, t in samples(POSE_HZ, delayed):
             position, orientation = pose(t)
             message = {"header": header, "pose": {"position": dict(zip("xyz", position)),
                                                   "orientation": dict(zip("xyzw", orientation))}}
@@ -106,63 +113,80 @@ def write_ros2(path: Path) -> Path:
 
 
 def protobuf_classes():
-    """JointState and Pose message classes built at run time from a FileDescriptorProto."""
+    """JointState and Pose message classes, each with a ROS-like header, built at run time from a FileDescriptorProto."""
     from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
+    kinds = descriptor_pb2.FieldDescriptorProto
     proto = descriptor_pb2.FileDescriptorProto(name="robot.proto", package="robot", syntax="proto3")
-    double, repeated = descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE, descriptor_pb2.FieldDescriptorProto.LABEL_REPEATED
-    message_type = descriptor_pb2.FieldDescriptorProto.TYPE_MESSAGE
     for name, fields in (("Vector3", "xyz"), ("Quaternion", "xyzw")):
         message = proto.message_type.add(name=name)
         for number, field in enumerate(fields, 1):
-            message.field.add(name=field, number=number, type=double)
-    proto.message_type.add(name="JointState").field.add(name="position", number=1, type=double, label=repeated)
+            message.field.add(name=field, number=number, type=kinds.TYPE_DOUBLE)
+    time = proto.message_type.add(name="Time")
+    time.field.add(name="sec", number=1, type=kinds.TYPE_INT64)
+    time.field.add(name="nanosec", number=2, type=kinds.TYPE_UINT32)
+    header = proto.message_type.add(name="Header")
+    header.field.add(name="stamp", number=1, type=kinds.TYPE_MESSAGE, type_name=".robot.Time")
+    header.field.add(name="frame_id", number=2, type=kinds.TYPE_STRING)
+    joint_message = proto.message_type.add(name="JointState")
+    joint_message.field.add(name="position", number=1, type=kinds.TYPE_DOUBLE, label=kinds.LABEL_REPEATED)
+    joint_message.field.add(name="header", number=2, type=kinds.TYPE_MESSAGE, type_name=".robot.Header")
     pose_message = proto.message_type.add(name="Pose")
-    pose_message.field.add(name="position", number=1, type=message_type, type_name=".robot.Vector3")
-    pose_message.field.add(name="orientation", number=2, type=message_type, type_name=".robot.Quaternion")
+    pose_message.field.add(name="position", number=1, type=kinds.TYPE_MESSAGE, type_name=".robot.Vector3")
+    pose_message.field.add(name="orientation", number=2, type=kinds.TYPE_MESSAGE, type_name=".robot.Quaternion")
+    pose_message.field.add(name="header", number=3, type=kinds.TYPE_MESSAGE, type_name=".robot.Header")
     pool = descriptor_pool.DescriptorPool()
     pool.Add(proto)
     return (message_factory.GetMessageClass(pool.FindMessageTypeByName("robot.JointState")),
             message_factory.GetMessageClass(pool.FindMessageTypeByName("robot.Pose")))
 
 
-def write_protobuf(path: Path) -> Path:
+def write_protobuf(path: Path, delayed: bool = False) -> Path:
     from mcap_protobuf.writer import Writer
 
     joint_class, pose_class = protobuf_classes()
     with open(path, "wb") as f, Writer(f) as writer:
-        for ns, t in samples(JOINT_HZ):
-            writer.write_message("/joint_states", joint_class(position=joints(t)), log_time=ns, publish_time=ns)
-        for ns, t in samples(POSE_HZ):
+        for ns, header, t in samples(JOINT_HZ, delayed):
+            writer.write_message("/joint_states", joint_class(position=joints(t), header=header), log_time=ns, publish_time=ns)
+        for ns, header, t in samples(POSE_HZ, delayed):
             position, orientation = pose(t)
-            message = pose_class()
+            message = pose_class(header=header)
             message.position.x, message.position.y, message.position.z = position
             message.orientation.x, message.orientation.y, message.orientation.z, message.orientation.w = orientation
             writer.write_message("/object_pose", message, log_time=ns, publish_time=ns)
     return path
 
 
-def write_config(path: Path, pose_field: str = "pose.", joint_topic: str = "/joint_states", **extra) -> Path:
+def write_config(path: Path, pose_field: str = "pose.", joint_topic: str = "/joint_states", stamp: str | None = None,
+                 **extra) -> Path:
+    stamped = f'\nstamp = "{stamp}"' if stamp else ""
     lines = [f"fps = {FPS}", 'task = "pick the block"', *[f'{k} = "{v}"' for k, v in extra.items()],
-             f'[[state]]\ntopic = "{joint_topic}"\nfield = "position"\nsize = 3',
-             f'[[state]]\ntopic = "/object_pose"\nfield = "{pose_field}position"\nsize = 3',
-             f'[[state]]\ntopic = "/object_pose"\nfield = "{pose_field}orientation"\nsize = 4']
+             f'[[state]]\ntopic = "{joint_topic}"\nfield = "position"\nsize = 3{stamped}',
+             f'[[state]]\ntopic = "/object_pose"\nfield = "{pose_field}position"\nsize = 3{stamped}',
+             f'[[state]]\ntopic = "/object_pose"\nfield = "{pose_field}orientation"\nsize = 4{stamped}']
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
-def assert_states(root: Path, starts: tuple[float, ...] = (0.0,)) -> None:
+def state_error(root: Path, starts: tuple[float, ...] = (0.0,)) -> float:
+    """The largest difference between the dataset's states and the truth, episode ``e`` starting at ``starts[e]``."""
     demos = load_demos(root)
     states, episodes = demos.states.numpy(), demos.episode_index.numpy()
-    for episode, start in enumerate(starts):
-        ep = states[episodes == episode]
-        error = np.abs(ep - truth(start + np.arange(len(ep)) / FPS)).max()
-        assert error < TOLERANCE, (episode, error)
+    return max(np.abs(ep - truth(start + np.arange(len(ep)) / FPS)).max()
+               for ep, start in ((states[episodes == e], start) for e, start in enumerate(starts)))
 
 
-@pytest.mark.parametrize("encoding", ["json", "ros2", "protobuf"])
+def assert_states(root: Path, starts: tuple[float, ...] = (0.0,)) -> None:
+    error = state_error(root, starts)
+    assert error < TOLERANCE, error
+
+
+WRITERS = {"json": write_json, "ros2": write_ros2, "protobuf": write_protobuf}
+
+
+@pytest.mark.parametrize("encoding", list(WRITERS))
 def test_each_encoding_round_trips(encoding, tmp_path, capsys):
-    write = {"json": write_json, "ros2": write_ros2, "protobuf": write_protobuf}[encoding]
+    write = WRITERS[encoding]
     log = write(tmp_path / f"log-{encoding}.mcap")
     config = write_config(tmp_path / "c.toml", pose_field="" if encoding == "protobuf" else "pose.")
     out = tmp_path / "ds"
@@ -171,6 +195,26 @@ def test_each_encoding_round_trips(encoding, tmp_path, capsys):
     dataset = assert_sound(out)
     assert dataset.meta.total_frames == int(SECONDS * FPS) + 1 and dataset.meta.fps == FPS
     assert_states(out)
+
+
+@pytest.mark.parametrize("encoding", list(WRITERS))
+def test_header_stamps_undo_logging_latency(encoding, tmp_path, capsys):
+    log = WRITERS[encoding](tmp_path / f"late-{encoding}.mcap", delayed=True)
+    pose_field = "" if encoding == "protobuf" else "pose."
+    by_log_time, by_stamp = tmp_path / "by_log_time", tmp_path / "by_stamp"
+    for out, stamp in ((by_log_time, None), (by_stamp, "header.stamp")):
+        config = write_config(tmp_path / f"{out.name}.toml", pose_field=pose_field, stamp=stamp)
+        assert main(["datasets", "convert", "mcap", str(log), "--config", str(config), "--out", str(out)]) == 0
+    with capsys.disabled():
+        print(f"{encoding}: largest state error aligned by log_time {state_error(by_log_time):.4f}, "
+              f"by header stamp {state_error(by_stamp):.5f}")
+    assert state_error(by_log_time) > 5 * TOLERANCE  # the latency differs by topic, so log times misalign the streams
+    assert_sound(by_stamp)
+    assert_states(by_stamp)
+    out = tmp_path / "ds"
+    missing = str(write_config(tmp_path / "missing.toml", pose_field=pose_field, stamp="header.time"))
+    assert_refused(["datasets", "convert", "mcap", str(log), "--config", missing, "--out", str(out)], out, capsys,
+                   str(log), "topic '/joint_states'", "no stamp 'header.time'")
 
 
 def test_files_and_marker_topic_split_episodes(tmp_path):

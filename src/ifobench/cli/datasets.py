@@ -48,11 +48,23 @@ def register(groups: argparse._SubParsersAction) -> None:
     hub.add_argument("--state-key", default="observation.environment_state", help="source feature that becomes observation.state")
     hub.add_argument("--keep-actions", action="store_true", help="also keep the source's actions (oracle track)")
     hub.add_argument("--keep-rewards", action="store_true", help="also keep next.reward")
+    hub.add_argument("--keep-images", action="store_true", help="also fetch the videos and keep every image feature as a video feature")
     hub.add_argument("--endpoint", help="hub address (default: $HF_ENDPOINT or huggingface.co)")
     hub.add_argument("--cache-dir", help="huggingface_hub cache directory (default: $HF_HOME/hub)")
     hub.set_defaults(func=_convert_hub)
 
-    listing = commands.add_parser("list", help="the published datasets described by dataset cards")
+    calibrate = commands.add_parser("calibrate", help="camera intrinsics and distortion from images of a checkerboard or ChArUco board")
+    calibrate.add_argument("images", nargs="+", metavar="IMAGE", help="photos of the board in varied poses, all at the video's resolution")
+    calibrate.add_argument("--board", choices=("checkerboard", "charuco"), default="checkerboard", help="board type (default: checkerboard)")
+    calibrate.add_argument("--rows", type=int, required=True, help="squares along the board's height (not inner corners)")
+    calibrate.add_argument("--cols", type=int, required=True, help="squares along the board's width (not inner corners)")
+    calibrate.add_argument("--square", type=float, required=True, help="side of one square in metres")
+    calibrate.add_argument("--marker", type=float, help="ChArUco: side of one marker in metres")
+    calibrate.add_argument("--dictionary", default="DICT_4X4_50", help="ChArUco: marker dictionary (default: DICT_4X4_50)")
+    calibrate.add_argument("--out", required=True, help="new TOML file; a video config reads its [camera] table")
+    calibrate.set_defaults(func=_calibrate)
+
+    listing = commands.add_parser("list", help="the datasets described by dataset cards (downloaded, or built here)")
     listing.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
     listing.set_defaults(func=_list)
 
@@ -61,6 +73,13 @@ def register(groups: argparse._SubParsersAction) -> None:
     download.add_argument("--out", help="new or empty output directory (default: downloads/NAME)")
     download.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
     download.set_defaults(func=_download)
+
+    build = commands.add_parser("build", help="rebuild a recipe card's dataset here and check every file's sha256 against the card")
+    build.add_argument("name", metavar="NAME", help="a recipe card's name from `ifobench datasets list`")
+    build.add_argument("--out", help="new or empty output directory (default: downloads/NAME)")
+    build.add_argument("--workers", type=int, default=1, help="parallel rollout processes (the files are the same)")
+    build.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
+    build.set_defaults(func=_build)
 
     info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
     info.add_argument("dir")
@@ -127,9 +146,26 @@ def _convert_hub(args: argparse.Namespace) -> int:
     from ifobench.data.atomic import check_output_dir
 
     recipe = HubRecipe(args.repo_id, args.revision, args.state_key, args.keep_actions, args.keep_rewards,
-                       args.endpoint, args.cache_dir)
+                       args.keep_images, args.endpoint, args.cache_dir)
     check_output_dir(Path(args.out))
     _print_summary(convert_hub(recipe, args.out))
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.converters.calibration import Board, calibrate, check_new_file, write_camera
+
+    board = Board(args.board, args.rows, args.cols, args.square, args.marker, args.dictionary)
+    check_new_file(Path(args.out))
+    calibration = calibrate(args.images, board)
+    out = write_camera(calibration, board, args.out)
+    (fx, _, cx), (_, fy, cy), _ = calibration.matrix
+    print(f"camera    {out}: fx {fx:.2f} fy {fy:.2f} cx {cx:.2f} cy {cy:.2f} px at {calibration.image_size[0]}x{calibration.image_size[1]}")
+    print(f"views     {len(calibration.used)} of {len(args.images)} images; RMS reprojection error {calibration.rms_px:.3f} px")
+    for path in calibration.skipped:
+        print(f"skipped   {path}: no {board.describe()} found")
     return 0
 
 
@@ -150,16 +186,33 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _card(args: argparse.Namespace):
+    found = _cards(args)
+    if args.name not in found:
+        raise ValueError(f"unknown dataset {args.name!r} (known: {', '.join(found) or 'none'})")
+    return found[args.name]
+
+
 def _download(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ifobench.data.download import download
 
-    found = _cards(args)
-    if args.name not in found:
-        raise ValueError(f"unknown dataset {args.name!r} (known: {', '.join(found) or 'none'})")
-    out = download(found[args.name], args.out or Path("downloads") / args.name)
+    out = download(_card(args), args.out or Path("downloads") / args.name)
     print(f"{out}: downloaded, sha256 verified")
+    return 0
+
+
+def _build(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.data.download import build
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
+    card = _card(args)
+    out = build(card, args.out or Path("downloads") / args.name, workers=args.workers)
+    print(f"{out}: built from {card.path.name}, sha256 of all {len(card.files)} files match the card")
     return 0
 
 

@@ -1,14 +1,16 @@
 """State-only versions of LeRobot datasets published on the Hugging Face hub.
 
-Only ``meta/**`` and ``data/**`` are downloaded (``huggingface_hub.snapshot_download`` with ``allow_patterns``), so
-videos never are; images embedded in the parquet files are skipped by reading only the columns needed. For
-lerobot/metaworld_mt50 the 39-d ``observation.environment_state`` (Meta-World's full observation) becomes our
-``observation.state``; its 4-d ``observation.state`` (hand and gripper only) is dropped, as are actions and rewards
-unless asked for.
+Only ``meta/**`` and ``data/**`` are downloaded (``huggingface_hub.snapshot_download`` with ``allow_patterns``), and
+``videos/**`` only when images are kept; images embedded in the parquet files are skipped by reading only the
+columns needed. For lerobot/metaworld_mt50 the 39-d ``observation.environment_state`` (Meta-World's full observation)
+becomes our ``observation.state``; its 4-d ``observation.state`` (hand and gripper only) is dropped, as are actions,
+rewards and images unless asked for. Kept images, whether the source embeds them in its parquet files or stores
+them as videos, become LeRobot video features of the output.
 """
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -19,9 +21,12 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from ifobench.data.errors import DatasetError
+from ifobench.data.video_feature import read_frames, video_feature
 from ifobench.data.writer import DatasetWriter, Episode, state_features
 
 ALLOW_PATTERNS = ["meta/**", "data/**"]
+VIDEO_PATTERNS = ["videos/**"]
+IMAGE_DTYPES = ("image", "video")
 
 
 @dataclass(frozen=True)
@@ -33,6 +38,7 @@ class HubRecipe:
     state_key: str = "observation.environment_state"
     keep_actions: bool = False
     keep_rewards: bool = False
+    keep_images: bool = False
     endpoint: str | None = None
     cache_dir: str | None = None
 
@@ -44,7 +50,8 @@ def fetch(recipe: HubRecipe) -> Path:
     from huggingface_hub import snapshot_download
 
     return Path(snapshot_download(
-        recipe.repo_id, repo_type="dataset", revision=recipe.revision, allow_patterns=ALLOW_PATTERNS,
+        recipe.repo_id, repo_type="dataset", revision=recipe.revision,
+        allow_patterns=ALLOW_PATTERNS + (VIDEO_PATTERNS if recipe.keep_images else []),
         endpoint=recipe.endpoint, cache_dir=recipe.cache_dir,
     ))
 
@@ -57,6 +64,46 @@ def _feature(info: dict, info_path: Path, key: str, dims: int | None = None) -> 
     if len(shape) != 1 or (dims is not None and shape[0] != dims):
         raise DatasetError(info_path, f"feature {key!r} has shape {shape}, expected a {dims or 'n'}-vector")
     return int(shape[0])
+
+
+def _image_features(info: dict, info_path: Path) -> dict[str, dict]:
+    """The source's image and video features, declared as video features of the output."""
+    kept = {}
+    for key, feature in info.get("features", {}).items():
+        if feature.get("dtype") in IMAGE_DTYPES:
+            names = feature.get("names") or []
+            size = dict(zip(names if {"height", "width"} <= set(names) else ["height", "width"], feature["shape"]))
+            kept[key] = video_feature(size["height"], size["width"])
+    if not kept:
+        raise DatasetError(info_path, "--keep-images: the source dataset has no image or video feature")
+    return kept
+
+
+def _video_sources(root: Path, info: dict, keys: list[str]) -> dict[tuple[int, str], tuple[Path, float]]:
+    """(episode, key) -> (mp4 file, start of the episode in it, seconds) for the source's video features."""
+    sources: dict[tuple[int, str], tuple[Path, float]] = {}
+    if not keys:
+        return sources
+    columns = ["episode_index", *(f"videos/{k}/{c}" for k in keys for c in ("chunk_index", "file_index", "from_timestamp"))]
+    for file in sorted((root / "meta" / "episodes").rglob("*.parquet")):
+        for row in pq.read_table(file, columns=columns).to_pylist():
+            for key in keys:
+                path = info["video_path"].format(video_key=key, chunk_index=row[f"videos/{key}/chunk_index"],
+                                                 file_index=row[f"videos/{key}/file_index"])
+                sources[row["episode_index"], key] = (root / path, row[f"videos/{key}/from_timestamp"])
+    return sources
+
+
+def _decode_images(column, file: Path, key: str) -> np.ndarray:
+    """The frames of an image feature embedded in a parquet file (PNG or JPEG bytes), as [T, H, W, 3] uint8."""
+    from PIL import Image
+
+    frames = []
+    for item in column.to_pylist():
+        if not item or item.get("bytes") is None:
+            raise DatasetError(file, f"feature {key!r}: image bytes not embedded in the parquet file")
+        frames.append(np.asarray(Image.open(io.BytesIO(item["bytes"])).convert("RGB")))
+    return np.stack(frames)
 
 
 def convert_hub(recipe: HubRecipe, out: str | Path, progress: bool = True) -> Path:
@@ -78,14 +125,22 @@ def convert_hub(recipe: HubRecipe, out: str | Path, progress: bool = True) -> Pa
         _feature(info, info_path, "next.reward", 1)
         columns["next.reward"] = "next.reward"
     has_success = "next.success" in info.get("features", {})
+    images = _image_features(info, info_path) if recipe.keep_images else {}
+    embedded = [k for k in images if info["features"][k]["dtype"] == "image"]
+    videos = _video_sources(root, info, [k for k in images if k not in embedded])
     tasks = pq.read_table(root / "meta" / "tasks.parquet").to_pandas()
     task_names = {int(i): str(t) for t, i in zip(tasks.index, tasks["task_index"])}
     files = sorted((root / "data").rglob("*.parquet"))
     if not files:
         raise DatasetError(root / "data", "no data files")
-    read = [*columns.values(), "episode_index", "frame_index", "task_index", *(["next.success"] if has_success else [])]
-    with DatasetWriter(out, fps=int(info["fps"]), features=state_features(state_dim, action_dim, recipe.keep_rewards)) as writer:
-        for file in tqdm(files, desc="data files", unit="file", disable=not progress):
+    read = [*columns.values(), "episode_index", "frame_index", "task_index", *(["next.success"] if has_success else []),
+            *embedded]
+    fps = int(info["fps"])
+    features = {**state_features(state_dim, action_dim, recipe.keep_rewards), **images}
+    with DatasetWriter(out, fps=fps, features=features) as writer, tqdm(
+        total=info.get("total_episodes"), desc="episodes", unit="ep", disable=not progress
+    ) as bar:
+        for file in files:
             table = pq.read_table(file, columns=list(dict.fromkeys(read)))
             for episode in pc.unique(table.column("episode_index")).to_pylist():
                 rows = table.filter(pc.equal(table.column("episode_index"), episode))
@@ -98,7 +153,17 @@ def convert_hub(recipe: HubRecipe, out: str | Path, progress: bool = True) -> Pa
                 frames["next.success"] = (rows.column("next.success").to_numpy(zero_copy_only=False).astype(bool)
                                           if has_success else np.zeros(length, bool))
                 task = task_names[int(rows.column("task_index")[0].as_py())]
-                writer.add_episode(Episode(task=task, frames=frames))
+                kept = {}
+                for key in images:
+                    if key in embedded:
+                        kept[key] = _decode_images(rows.column(key), file, key)
+                    elif (episode, key) in videos:
+                        kept[key] = read_frames(*videos[episode, key], length, fps)
+                    else:
+                        raise DatasetError(root / "meta" / "episodes", f"episode {episode} has no {key!r} video entry")
+                writer.add_episode(Episode(task=task, frames=frames, videos=kept))
+                bar.update()
         source = {"kind": "lerobot-hub", "recipe": asdict(recipe), "source_codebase_version": info["codebase_version"],
-                  "source_episodes": info.get("total_episodes"), "state_from": recipe.state_key}
+                  "source_episodes": info.get("total_episodes"), "state_from": recipe.state_key,
+                  "images_from": {k: info["features"][k]["dtype"] for k in images}}
         return writer.finish(source)

@@ -3,8 +3,11 @@
 The config maps (topic, field) pairs to slots of ``observation.state``. A field is a dotted path into the decoded
 message (``position``, ``pose.position``, ``pose.orientation``); its value may be a number, a list of numbers, or a
 message with ``x, y, z`` (and ``w``) such as a ROS Point or Quaternion. Messages are placed on one clock by their
-``log_time``, resampled to the dataset's fps and split at long gaps (:mod:`ifobench.converters.resample`). Each
-file is one episode, unless an ``episode_topic`` is configured: then every message on it starts a new episode.
+``log_time``, or, for a slot with ``stamp = "header.stamp"``, by the stamp the sender put in the message (``sec`` +
+``nanosec`` as in ROS 2's ``std_msgs/Header``, or ``seconds`` + ``nanos`` as in protobuf's Timestamp), which
+leaves out the transport's latency and jitter. They are resampled to the dataset's fps and split at long gaps
+(:mod:`ifobench.converters.resample`). Each file is one episode, unless an ``episode_topic`` is configured: then
+every message on it starts a new episode, at its ``log_time``.
 """
 
 from __future__ import annotations
@@ -23,15 +26,18 @@ from ifobench.data.tomlfile import read_toml
 from ifobench.data.writer import DatasetWriter, Episode, state_features
 
 VECTOR_FIELDS = ("x", "y", "z", "w")
+STAMP_FIELDS = (("sec", "nanosec"), ("seconds", "nanos"))
 
 
 @dataclass(frozen=True)
 class TopicField:
-    """One slot of the state vector: ``field`` of the messages on ``topic``, ``size`` numbers wide."""
+    """One slot of the state vector: ``field`` of the messages on ``topic``, ``size`` numbers wide, placed in time
+    by their ``log_time`` or, when set, by the message's own ``stamp`` field (such as ``header.stamp``)."""
 
     topic: str
     field: str
     size: int
+    stamp: str | None = None
 
 
 @dataclass(frozen=True)
@@ -56,8 +62,9 @@ class McapConfig:
                             "success_at_end"})
         slots = []
         for entry in root.tables("state"):
-            entry.check_unknown({"topic", "field", "size"})
-            slots.append(TopicField(entry.get("topic", str), entry.get("field", str), entry.positive("size", kind=int)))
+            entry.check_unknown({"topic", "field", "size", "stamp"})
+            slots.append(TopicField(entry.get("topic", str), entry.get("field", str), entry.positive("size", kind=int),
+                                    entry.get("stamp", str, None)))
         return cls(
             fps=root.positive("fps", kind=int),
             task=root.get("task", str),
@@ -68,12 +75,33 @@ class McapConfig:
         )
 
 
-def field_value(message: Any, path: str) -> list[float]:
-    """The numbers at dotted ``path`` of a decoded message (a dict, a ROS 2 object or a protobuf message)."""
-    value = message
+def _member(value: Any, name: str) -> Any:
+    return value[name] if isinstance(value, dict) else getattr(value, name)
+
+
+def _has(value: Any, name: str) -> bool:
+    return name in value if isinstance(value, dict) else hasattr(value, name)
+
+
+def field_at(message: Any, path: str) -> Any:
+    """The value at dotted ``path`` of a decoded message (a dict, a ROS 2 object or a protobuf message)."""
     for part in path.split("."):
-        value = value[part] if isinstance(value, dict) else getattr(value, part)
-    return _numbers(value)
+        message = _member(message, part)
+    return message
+
+
+def field_value(message: Any, path: str) -> list[float]:
+    """The numbers at dotted ``path`` of a decoded message."""
+    return _numbers(field_at(message, path))
+
+
+def stamp_seconds(message: Any, path: str) -> float:
+    """The time stamp at dotted ``path`` (``sec`` + ``nanosec``, or ``seconds`` + ``nanos``) in seconds."""
+    stamp = field_at(message, path)
+    for whole, fraction in STAMP_FIELDS:
+        if _has(stamp, whole) and _has(stamp, fraction):
+            return float(_member(stamp, whole)) + float(_member(stamp, fraction)) * 1e-9
+    raise KeyError(path)
 
 
 def _numbers(value: Any) -> list[float]:
@@ -81,9 +109,9 @@ def _numbers(value: Any) -> list[float]:
         return [float(value)]
     if isinstance(value, (list, tuple, np.ndarray)) or type(value).__name__.startswith("Repeated"):
         return [float(v) for v in value]
-    names = [n for n in VECTOR_FIELDS if (n in value if isinstance(value, dict) else hasattr(value, n))]
+    names = [n for n in VECTOR_FIELDS if _has(value, n)]
     if len(names) >= 3:
-        return [float(value[n] if isinstance(value, dict) else getattr(value, n)) for n in names]
+        return [float(_member(value, n)) for n in names]
     raise TypeError(f"{type(value).__name__} is not a number, a list of numbers or an x/y/z(/w) message")
 
 
@@ -136,7 +164,7 @@ def read_log(path: Path, config: McapConfig, progress: bool = True) -> Log:
                         markers.append(t)
                     for i, slot in enumerate(config.slots):
                         if slot.topic == channel.topic:
-                            samples[i][0].append(t)
+                            samples[i][0].append(t if slot.stamp is None else _slot_stamp(path, slot, decoded, t))
                             samples[i][1].append(_slot_value(path, slot, decoded))
     except (McapError, struct.error, EOFError, UnicodeDecodeError, ValueError) as e:
         raise DatasetError(path, f"corrupt or truncated MCAP file ({type(e).__name__}: {e})") from None
@@ -145,7 +173,8 @@ def read_log(path: Path, config: McapConfig, progress: bool = True) -> Log:
         times, values = samples[i]
         if not times:
             raise DatasetError(path, f"topic {slot.topic!r} has no messages")
-        streams.append(Stream(f"{slot.topic} {slot.field}", np.array(times), np.array(values)))
+        order = np.argsort(times, kind="stable")  # header stamps need not arrive in order
+        streams.append(Stream(f"{slot.topic} {slot.field}", np.array(times)[order], np.array(values)[order]))
     return Log(streams, np.array(markers), messages)
 
 
@@ -160,6 +189,15 @@ def _slot_value(path: Path, slot: TopicField, decoded: Any) -> list[float]:
     if len(values) != slot.size:
         raise DatasetError(path, f"topic {slot.topic!r} field {slot.field!r} has {len(values)} numbers, config says size {slot.size}")
     return values
+
+
+def _slot_stamp(path: Path, slot: TopicField, decoded: Any, log_time: float) -> float:
+    try:
+        return stamp_seconds(decoded, slot.stamp)
+    except (KeyError, AttributeError, TypeError):
+        raise DatasetError(path, f"topic {slot.topic!r}: the message logged at {log_time:.6f} s has no stamp "
+                                 f"{slot.stamp!r} with sec/nanosec or seconds/nanos (top-level fields: "
+                                 f"{_fields_of(decoded)})") from None
 
 
 class _JsonDecoder:

@@ -1,7 +1,8 @@
 """Demonstrations from videos: fiducial markers seen by a calibrated camera become the state vector.
 
 Every frame is searched for ArUco/AprilTag markers (OpenCV's detector with sub-pixel corners); each marker's pose
-in the camera frame comes from ``solvePnP`` (IPPE for squares) with the configured intrinsics and distortion. A
+in the camera frame comes from ``solvePnP`` (IPPE for squares) with the configured intrinsics and distortion (the
+``[camera]`` table, or ``camera = "camera.toml"`` naming a file written by ``ifobench datasets calibrate``). A
 fixed world marker, if configured, defines the world frame: the camera is assumed static within a video, so the
 world marker's pose is solved once from its corners averaged over every frame where it is seen. The config maps (marker, position or
 quaternion) pairs to slots of ``observation.state``; the marker streams are resampled to the dataset's fps and
@@ -18,7 +19,7 @@ from tqdm import tqdm
 
 from ifobench.converters.resample import GapPolicy, Stream, resample
 from ifobench.data.errors import DatasetError
-from ifobench.data.tomlfile import read_toml
+from ifobench.data.tomlfile import Table, read_toml
 from ifobench.data.video_feature import video_feature
 from ifobench.data.writer import DatasetWriter, Episode, state_features
 
@@ -65,7 +66,7 @@ class VideoConfig:
         dictionary = root.get("dictionary", str, "DICT_4X4_50")
         if not dictionary.startswith("DICT_") or not hasattr(cv2.aruco, dictionary):
             raise root.error("dictionary", f"unknown marker dictionary {dictionary!r} (e.g. DICT_4X4_50, DICT_APRILTAG_36h11)")
-        camera = root.table("camera")
+        camera = _camera_table(root)
         camera.check_unknown({"matrix", "distortion"})
         matrix = camera.numbers("matrix", (3, 3))
         distortion = np.array(camera.get("distortion", list, [0.0] * 5), dtype=np.float64)
@@ -101,6 +102,13 @@ class VideoConfig:
             keep_video=root.get("keep_video", bool, False),
             success_at_end=root.get("success_at_end", bool, True),
         )
+
+
+def _camera_table(root: Table) -> Table:
+    """The ``[camera]`` table, or that of the calibration file named by ``camera = "camera.toml"``."""
+    if isinstance(root.get("camera", (dict, str)), str):
+        return read_toml(root.path.parent / root.data["camera"]).table("camera")
+    return root.table("camera")
 
 
 @dataclass

@@ -1,10 +1,11 @@
-"""Published datasets: cards in ``datasets/*.toml``, downloads that resume, checksums, safe archive extraction.
+"""Dataset cards in ``datasets/*.toml``: downloads that resume, rebuilds from a recipe, checksums, safe extraction.
 
-A card names the dataset and where it lives: an archive at a URL with its sha256, or a hub dataset at a pinned
-revision with the sha256 of every file. An interrupted archive download is kept next to ``--out`` and resumed
-with an HTTP Range request. Nothing is extracted before the archive's checksum matches; no member may be
-absolute, climb out with ``..``, or be a link or device; extracted files are checked against the card's
-``[files]`` table, and the result is renamed into place only when all of that passed.
+A card names the dataset and where it comes from: an archive at a URL with its sha256, a hub dataset at a pinned
+revision, or a recipe for the scripted converter that rebuilds it here, the last two with the sha256 of every file.
+An interrupted archive download is kept next to ``--out`` and resumed with an HTTP Range request. Nothing is
+extracted before the archive's checksum matches; no member may be absolute, climb out with ``..``, or be a link or
+device. Every file, downloaded or built, is checked against the card's ``[files]`` table (none missing, none
+extra), and the result is renamed into place only when all of that passed.
 """
 
 from __future__ import annotations
@@ -12,16 +13,22 @@ from __future__ import annotations
 import shutil
 import tarfile
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 from ifobench.data.atomic import check_output_dir, discard, move_into_place, temporary_sibling
 from ifobench.data.errors import DatasetError
-from ifobench.data.provenance import sha256_file
+from ifobench.data.provenance import PROVENANCE_PATH, sha256_file
 from ifobench.data.tomlfile import read_toml
 
 CARDS_DIR = Path(__file__).resolve().parents[3] / "datasets"
-KINDS = ("url", "hub")
+# the fields of ``converters.scripted.ScriptedRecipe``, all required so that a card never relies on a default
+RECIPE_FIELDS = {"tasks": list, "episodes": int, "seed": int, "action_noise": float, "keep_actions": bool,
+                 "keep_rewards": bool, "only_success": bool}
+SOURCE_FIELDS = {"url": ("url", "sha256"), "hub": ("repo_id", "revision"), "recipe": tuple(RECIPE_FIELDS)}
+KINDS = tuple(SOURCE_FIELDS)
 ARCHIVES = (".tar.gz", ".tgz", ".tar", ".zip")
 CHUNK = 1 << 16
 
@@ -40,30 +47,36 @@ class Card:
     sha256: str | None = None
     revision: str | None = None
     files: dict[str, str] = field(default_factory=dict)
+    recipe: dict[str, Any] | None = None
 
     @classmethod
     def load(cls, path: str | Path) -> Card:
         root = read_toml(path)
         root.check_unknown({"name", "description", "license", "size", "source", "files"})
         source = root.table("source")
-        source.check_unknown({"kind", "url", "sha256", "repo_id", "revision"})
         kind = source.get("kind", str, choices=KINDS)
+        source.check_unknown({"kind", *SOURCE_FIELDS[kind]})
         files = root.get("files", dict, {})
         for name, digest in files.items():
             _check_sha(root, f"files.{name}", digest)
+        sha256 = revision = recipe = None
         if kind == "url":
             location = source.get("url", str)
             if not location.endswith(ARCHIVES):
                 raise source.error("url", f"expected an archive ({', '.join(ARCHIVES)})")
             sha256 = _check_sha(source, "sha256", source.get("sha256", str))
-            revision = None
+        elif kind == "hub":
+            location, revision = source.get("repo_id", str), source.get("revision", str)
         else:
-            location, sha256, revision = source.get("repo_id", str), None, source.get("revision", str)
-            if not files:
-                raise root.error("files", "a hub card needs the sha256 of every file")
+            recipe = {name: source.get(name, expected) for name, expected in RECIPE_FIELDS.items()}
+            if not recipe["tasks"] or not all(isinstance(t, str) for t in recipe["tasks"]):
+                raise source.error("tasks", "expected a non-empty list of task names")
+            location = f"scripted {','.join(recipe['tasks'])} x{recipe['episodes']} seed {recipe['seed']}"
+        if kind != "url" and not files:
+            raise root.error("files", f"a {kind} card needs the sha256 of every file")
         size = root.get("size", int)
         return cls(Path(path), root.get("name", str), root.get("description", str), root.get("license", str),
-                   size, kind, location, sha256, revision, files)
+                   size, kind, location, sha256, revision, files, recipe)
 
 
 def _check_sha(table, key: str, digest: object) -> str:
@@ -156,21 +169,42 @@ def safe_extract(archive: Path, target: Path) -> None:
 
 
 def _check_files(card: Card, root: Path) -> None:
-    for name, digest in card.files.items():
-        path = root / name
-        if not path.is_file():
-            raise DatasetError(card.path, f"file {name!r} listed in the card is missing from the download")
-        if sha256_file(path) != digest:
-            raise DatasetError(path, f"sha256 mismatch with card {card.path.name} (expected {digest})")
+    """Every file under ``root`` is in the card's ``[files]`` with its sha256, and every listed file is there."""
+    if not card.files:
+        return
+    present = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
+    for name, digest in sorted(card.files.items(), key=lambda item: (item[0] == PROVENANCE_PATH, item[0])):  # it hashes the rest
+        if name not in present:
+            raise DatasetError(card.path, f"file {name!r} listed in the card is missing from the dataset")
+        got = sha256_file(root / name)
+        if got != digest:
+            raise DatasetError(card.path, f"file {name!r}: sha256 {got} differs from the card's {digest}; nothing was kept")
+    if extra := sorted(present - card.files.keys()):
+        raise DatasetError(card.path, f"file {extra[0]!r} of the dataset is not listed in the card; nothing was kept")
+
+
+def _into_place(card: Card, out: Path, fill: Callable[[Path], Any]) -> Path:
+    """``fill`` a temporary sibling of ``out``, check every file against the card, then rename it into place."""
+    check_output_dir(out)
+    tmp = temporary_sibling(out)
+    try:
+        fill(tmp)
+        _check_files(card, tmp)
+    except BaseException:
+        discard(tmp)
+        raise
+    move_into_place(tmp, out)
+    return out
 
 
 def download(card: Card, out: str | Path, progress: bool = True) -> Path:
     """Fetch ``card``'s dataset into ``out``; checksums are verified before anything is extracted or kept."""
+    if card.kind == "recipe":
+        raise DatasetError(card.path, f"{card.name!r} is built here, not downloaded: run `ifobench datasets build {card.name}`")
     out = Path(out)
-    check_output_dir(out)
     staging = out.parent / f".{out.name}.download"
-    tmp = temporary_sibling(out)
-    try:
+
+    def fill(tmp: Path) -> None:
         if card.kind == "url":
             archive = fetch_resumable(card.location, staging / card.location.rsplit("/", 1)[-1], progress)
             digest = sha256_file(archive)
@@ -185,10 +219,20 @@ def download(card: Card, out: str | Path, progress: bool = True) -> Path:
             snapshot_download(card.location, repo_type="dataset", revision=card.revision, local_dir=tmp,
                               allow_patterns=list(card.files))
             shutil.rmtree(tmp / ".cache", ignore_errors=True)
-        _check_files(card, tmp)
-    except BaseException:
-        discard(tmp)
-        raise
-    move_into_place(tmp, out)
+
+    _into_place(card, out, fill)
     shutil.rmtree(staging, ignore_errors=True)
     return out
+
+
+def build(card: Card, out: str | Path, workers: int = 1, progress: bool = True) -> Path:
+    """Rebuild a recipe card's dataset with the scripted converter into ``out``; every file's sha256 must match."""
+    from ifobench.converters.scripted import ScriptedRecipe, convert_scripted
+
+    if card.kind != "recipe":
+        raise DatasetError(card.path, f"{card.name!r} is downloaded, not built: run `ifobench datasets download {card.name}`")
+    try:
+        recipe = ScriptedRecipe(**{**card.recipe, "tasks": tuple(card.recipe["tasks"])})
+    except ValueError as e:
+        raise DatasetError(card.path, f"field 'source': {e}") from None
+    return _into_place(card, Path(out), lambda tmp: convert_scripted(recipe, tmp, workers=workers, progress=progress))

@@ -2,7 +2,8 @@
 
 Frames are encoded with PyAV (H.264, a keyframe every 2 frames so seeking is exact), one pts per frame at the
 dataset's fps, so episode ``e`` spans ``[from_timestamp, to_timestamp)`` of the file. Read back with
-``LeRobotDataset(..., video_backend="pyav")``: torchcodec cannot load here.
+``LeRobotDataset(..., video_backend="pyav")`` (torchcodec cannot load here), or one episode at a time, from any
+LeRobot v3.0 video file, with :func:`read_frames`.
 """
 
 from __future__ import annotations
@@ -65,3 +66,29 @@ def video_stats(frames: np.ndarray) -> dict[str, np.ndarray]:
     sample = np.stack([auto_downsample_height_width(frames[i].transpose(2, 0, 1)) for i in sample_indices(len(frames))])
     stats = get_feature_stats(sample, axis=(0, 2, 3), keepdims=True)
     return {k: v if k == "count" else np.squeeze(v / 255.0, axis=0) for k, v in stats.items()}
+
+
+def read_frames(path: Path, start: float, count: int, fps: int) -> np.ndarray:
+    """The ``count`` frames from ``start`` seconds of the video at ``path``, as [count, H, W, 3] uint8 (PyAV)."""
+    import av
+
+    from ifobench.data.errors import DatasetError
+
+    if not path.is_file():
+        raise DatasetError(path, "video file missing")
+    frames: dict[int, np.ndarray] = {}
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            container.seek(int(start / stream.time_base), stream=stream, backward=True)
+            for frame in container.decode(stream):
+                i = round((frame.time - start) * fps)
+                if i >= count:
+                    break
+                if i >= 0:
+                    frames[i] = frame.to_ndarray(format="rgb24")
+    except (av.error.FFmpegError, IndexError) as e:
+        raise DatasetError(path, f"not a readable video ({e})") from None
+    if len(frames) != count:
+        raise DatasetError(path, f"{count - len(frames)} of the {count} frames from {start:.3f} s are missing")
+    return np.stack([frames[i] for i in range(count)])

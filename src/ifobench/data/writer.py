@@ -214,7 +214,8 @@ class DatasetWriter:
         pq.write_table(table, episodes_path, compression="snappy")
         tasks = pd.DataFrame({"task_index": list(self.tasks.values())}, index=list(self.tasks))
         write_tasks(tasks, self.tmp)
-        write_stats(aggregate_stats(self.episode_stats), self.tmp)
+        # aggregate_stats gathers feature names in a set: sort them so stats.json does not depend on PYTHONHASHSEED
+        write_stats(dict(sorted(aggregate_stats(self.episode_stats).items())), self.tmp)
         info = {
             "codebase_version": CODEBASE_VERSION,
             "robot_type": None,
