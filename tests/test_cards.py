@@ -70,3 +70,23 @@ def test_download_and_build_each_refuse_the_other_kind(tmp_path, capsys):
     assert_refused(["datasets", "build", "tiny", "--cards", str(folder), "--out", str(out)], out, capsys,
                    "run `ifobench datasets download tiny`")
 
+
+
+def test_a_cell_trains_on_the_published_demonstrations(tmp_path):
+    """The runner checks its cached demos against the card that publishes them and records the card's name;
+    a cache that no longer matches is refused, naming the card and the file."""
+    import pytest
+
+    from ifobench.data import DatasetError
+    from ifobench.harness.runner import run_cell
+    from ifobench.harness.submission import load_submission
+    from ifobench.harness.suite import load_suite
+
+    submission, suite = load_submission(CARDS_DIR.parent / "baselines" / "random"), load_suite("smoke")
+    record = run_cell(submission, suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=tmp_path / "cache")
+    assert record["dataset"]["card"] == SMOKE
+    (cached,) = (tmp_path / "cache").iterdir()
+    stats = cached / "meta" / "stats.json"
+    stats.write_text(stats.read_text().replace("[", "[ ", 1))
+    with pytest.raises(DatasetError, match=rf"{SMOKE}.toml: file 'meta/stats.json'.*differ from the published ones"):
+        run_cell(submission, suite, "reach-v3", 0, results_dir=tmp_path / "res2", cache=tmp_path / "cache")

@@ -99,6 +99,12 @@ def cards(directory: str | Path = CARDS_DIR) -> dict[str, Card]:
     return found
 
 
+def card_for_recipe(recipe: dict[str, Any], directory: str | Path = CARDS_DIR) -> Card | None:
+    """The recipe card that publishes exactly ``recipe`` (the fields of a ``ScriptedRecipe``), if any."""
+    wanted = {**recipe, "tasks": list(recipe["tasks"])}
+    return next((c for c in cards(directory).values() if c.kind == "recipe" and c.recipe == wanted), None)
+
+
 def fetch_resumable(url: str, partial: Path, progress: bool = True) -> Path:
     """Download ``url`` into ``partial``, continuing from its current size with an HTTP Range request."""
     import urllib.error
@@ -168,8 +174,9 @@ def safe_extract(archive: Path, target: Path) -> None:
             t.extractall(target, filter="data")
 
 
-def _check_files(card: Card, root: Path) -> None:
-    """Every file under ``root`` is in the card's ``[files]`` with its sha256, and every listed file is there."""
+def check_files(card: Card, root: Path, outcome: str = "nothing was kept") -> None:
+    """Every file under ``root`` is in the card's ``[files]`` with its sha256, and every listed file is there;
+    ``outcome`` ends the error line (what happened to ``root``)."""
     if not card.files:
         return
     present = {p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file()}
@@ -178,9 +185,9 @@ def _check_files(card: Card, root: Path) -> None:
             raise DatasetError(card.path, f"file {name!r} listed in the card is missing from the dataset")
         got = sha256_file(root / name)
         if got != digest:
-            raise DatasetError(card.path, f"file {name!r}: sha256 {got} differs from the card's {digest}; nothing was kept")
+            raise DatasetError(card.path, f"file {name!r}: sha256 {got} differs from the card's {digest}; {outcome}")
     if extra := sorted(present - card.files.keys()):
-        raise DatasetError(card.path, f"file {extra[0]!r} of the dataset is not listed in the card; nothing was kept")
+        raise DatasetError(card.path, f"file {extra[0]!r} of the dataset is not listed in the card; {outcome}")
 
 
 def _into_place(card: Card, out: Path, fill: Callable[[Path], Any]) -> Path:
@@ -189,7 +196,7 @@ def _into_place(card: Card, out: Path, fill: Callable[[Path], Any]) -> Path:
     tmp = temporary_sibling(out)
     try:
         fill(tmp)
-        _check_files(card, tmp)
+        check_files(card, tmp)
     except BaseException:
         discard(tmp)
         raise

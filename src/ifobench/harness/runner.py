@@ -26,6 +26,7 @@ from tqdm import tqdm
 from ifobench.converters.scripted import ScriptedRecipe, convert_scripted
 from ifobench.data import load_demos
 from ifobench.data.atomic import write_json_atomic
+from ifobench.data.download import card_for_recipe, check_files
 from ifobench.data.provenance import sha256_file
 from ifobench.envs import N_GOALS
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
@@ -49,14 +50,19 @@ def demo_recipe(suite: Suite, task: str, with_actions: bool) -> ScriptedRecipe:
     )
 
 
-def ensure_demos(recipe: ScriptedRecipe, cache: Path = DEMOS_CACHE) -> Path:
-    """The dataset for ``recipe``, converted once and cached under a hash of the recipe."""
+def ensure_demos(recipe: ScriptedRecipe, cache: Path = DEMOS_CACHE) -> tuple[Path, str | None]:
+    """The dataset for ``recipe``, converted once and cached under a hash of the recipe, and the name of the
+    dataset card that publishes it, if one does: then every file must match the card's sha256, so a cell trains
+    on exactly the published demonstrations."""
     key = hashlib.sha256(json.dumps(asdict(recipe), sort_keys=True).encode()).hexdigest()[:16]
     out = cache / f"{'-'.join(recipe.tasks)}-{key}"
     if not (out / "meta" / "ifobench.json").is_file():
         shutil.rmtree(out, ignore_errors=True)
         convert_scripted(recipe, out, progress=False)
-    return out
+    card = card_for_recipe(asdict(recipe))
+    if card is not None:
+        check_files(card, out, f"the cached demonstrations in {out} differ from the published ones (delete them to rebuild)")
+    return out, None if card is None else card.name
 
 
 def dataset_digest(root: Path) -> str:
@@ -151,7 +157,7 @@ def run_cell(
     OpenMP thread made a 256x256 MLP update 50x slower).
     """
     torch.set_num_threads(threads)
-    dataset = ensure_demos(demo_recipe(suite, task, with_actions=submission.uses_actions), cache)
+    dataset, card = ensure_demos(demo_recipe(suite, task, with_actions=submission.uses_actions), cache)
     demos = load_demos(dataset, with_actions=submission.uses_actions)
     bar = tqdm(total=suite.budget, desc=f"  train {task} seed {seed}", unit="step", leave=False,
                disable=not progress or suite.budget == 0, miniters=500, mininterval=2.0)
@@ -191,7 +197,8 @@ def run_cell(
         "budget": suite.budget,
         "wall_time_s": {"train": round(train_time, 2), "eval": round(eval_time, 2)},
         "torch_threads": threads,
-        "dataset": {"recipe": asdict(demo_recipe(suite, task, submission.uses_actions)), "sha256": dataset_digest(dataset)},
+        "dataset": {"recipe": asdict(demo_recipe(suite, task, submission.uses_actions)), "sha256": dataset_digest(dataset),
+                    "card": card},
         "checkpoint": {
             "path": _relative(final_dir),
             "policy_class": f"{ref.module}:{ref.qualname}",
