@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from ifobench.cli import main
 from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.runner import run_cell, run_grid
@@ -98,7 +99,7 @@ penalty_on = "interpolate"
 """
 
 
-def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp_path, cache):
+def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp_path, cache, capsys):
     folder = tmp_path / "gaifo"
     shutil.copytree(REPO / "baselines" / "gaifo", folder)
     header = (folder / "submission.toml").read_text().split("[hyperparameters")[0]
@@ -122,6 +123,8 @@ def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (results / "tiny-adversarial/gaifo/reach-v3/seed-0.json").exists()
+    assert main(["bench", "status", str(folder), "--suite", str(suite_file), "--results", str(results)]) == 0
+    assert "seed 0: trained 1000/1500" in capsys.readouterr().out
 
     (resumed,) = run_grid(folder, str(suite_file), results_dir=results, cache=cache, progress=False)
     straight = run_cell(load_submission(folder), load_suite(suite_file), "reach-v3", 0,

@@ -20,6 +20,11 @@ def register(groups: argparse._SubParsersAction) -> None:
     run.add_argument("--cache", help="demonstration cache directory (default: cache/demos)")
     run.add_argument("--results", help="results directory (default: leaderboard/results)")
     run.set_defaults(func=_run)
+    status = commands.add_parser("status", help="each cell of a suite: finished, partly trained (resumable) or to run")
+    status.add_argument("submissions", nargs="+", help="submission folders, e.g. baselines/gail baselines/gaifo")
+    status.add_argument("--suite", required=True, help="suite name or path")
+    status.add_argument("--results", help="results directory (default: leaderboard/results)")
+    status.set_defaults(func=_status)
     suites = commands.add_parser("suites", help="list the suites")
     suites.set_defaults(func=_suites)
 
@@ -36,6 +41,24 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{r['submission']['name']:<10} {r['task']:<26} seed {r['seed']}  success {r['evaluation']['success_rate']:.2f}"
               f"  env steps {r['env_steps']}  train {r['wall_time_s']['train']:.0f}s")
     print(f"{len(records)} cell(s) run; results under {results}")
+    return 0
+
+
+def _status(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.harness.runner import RESULTS_DIR, cell_status
+    from ifobench.harness.submission import load_submission
+    from ifobench.harness.suite import load_suite
+
+    suite = load_suite(args.suite)
+    results = Path(args.results) if args.results else RESULTS_DIR
+    for folder in args.submissions:
+        submission = load_submission(folder)
+        print(f"{submission.name} on {suite.name} (budget {suite.budget:,} env steps)")
+        for task in suite.tasks:
+            cells = [f"seed {seed}: {cell_status(submission, suite, task, seed, results):<22}" for seed in suite.seeds]
+            print(f"  {task:<26} {' '.join(cells)}".rstrip())
     return 0
 
 

@@ -136,6 +136,11 @@ class TrainingLog:
         self.curve.append({"env_steps": self.counter.used, **{k: v for k, v in summarise(episodes).items() if k != "episodes"}})
 
 
+def work_dir(result_file: Path) -> Path:
+    """Where a cell trains until it is complete: ``.seed-<n>.policy.partial`` beside its result."""
+    return result_file.with_name(f".{result_file.stem}.policy.partial")
+
+
 def save_policy(policy, directory: Path, submission: Submission) -> PolicyRef:
     """Save a policy without pickle: only safetensors and JSON files are allowed."""
     shutil.rmtree(directory, ignore_errors=True)
@@ -163,8 +168,7 @@ def run_cell(
                disable=not progress or suite.budget == 0, miniters=500, mininterval=2.0)
     envs = TrainingEnvs(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update())
     result_file = result_path(results_dir, suite.name, submission.name, task, seed)
-    final_dir = result_file.with_suffix(".policy")
-    workdir = final_dir.with_name(f".{final_dir.name}.partial")
+    final_dir, workdir = result_file.with_suffix(".policy"), work_dir(result_file)
     log = TrainingLog(suite, task, envs, workdir, submission, workers, cell_key(submission, suite, task, seed))
     if log.resume():
         bar.update(envs.counter.used)
@@ -222,6 +226,23 @@ def _relative(path: Path) -> str:
 def _finished(record: dict[str, Any] | None, suite: Suite) -> bool:
     """A cell is done when its result exists and was made under the suite's current cell config."""
     return record is not None and cell_config(record["config"], record["task"]) == suite.cell_config(record["task"])
+
+
+def cell_status(submission: Submission, suite: Suite, task: str, seed: int, results_dir: Path = RESULTS_DIR) -> str:
+    """``success 0.36`` for a finished cell, ``trained 40000/100000`` when a resumable save of this same cell is
+    waiting, else ``to run``."""
+    path = result_path(results_dir, suite.name, submission.name, task, seed)
+    record = read_result(path)
+    if _finished(record, suite):
+        return f"success {record['evaluation']['success_rate']:.2f}"
+    state = work_dir(path) / "state" / "harness.json"
+    try:
+        saved = json.loads(state.read_text())
+    except (OSError, json.JSONDecodeError):
+        return "to run"
+    if saved.get("cell") != cell_key(submission, suite, task, seed):
+        return "to run"
+    return f"trained {saved['envs']['used']}/{suite.budget}"
 
 
 def run_grid(
