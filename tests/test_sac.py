@@ -119,6 +119,53 @@ def test_reward_model_is_what_is_optimised():
     assert np.linalg.norm(obs) < 0.2, obs
 
 
+class TwoTargets:
+    """A conditioner and its reward: each episode draws one of two targets as ``z``; the reward is ``-|s' - z|``.
+    A policy that reads ``z`` must go to a different place for each (CALM's latent, GoalGAIL's goal)."""
+
+    dim = 2
+    targets = np.array([[0.6, 0.0], [0.0, -0.6]])  # both 0.6 from the start (0.6, -0.6), 0.85 apart
+
+    def __init__(self) -> None:
+        self.rng = np.random.default_rng(0)
+
+    def sample(self, obs: np.ndarray) -> np.ndarray:
+        return self.targets[self.rng.integers(2)]
+
+    def reward(self, batch: Batch) -> torch.Tensor:
+        return -(batch["next_obs"] - batch["z"]).norm(dim=-1)
+
+
+def test_a_conditioned_policy_follows_its_latent():
+    hooks = TwoTargets()
+    policy = train_sac(PointEnv(), hooks, 4000, seed=0, conditioner=hooks, config=SACConfig(
+        hidden=(64, 64), batch_size=64, learning_starts=200, buffer_size=5000, num_threads=1))
+    for z in hooks.targets:
+        env = PointEnv()
+        obs, _ = env.reset()
+        for _ in range(20):
+            obs, *_ = env.step(policy.act(obs[None], z[None])[0])
+        assert np.linalg.norm(obs - z) < 0.25, (z, obs)  # one unconditioned end point is 0.42 from both
+
+
+def test_relabelled_batches_are_what_is_rewarded():
+    """The relabelling hook sees every sampled batch before the reward does (hindsight relabelling's place)."""
+    seen = []
+
+    def relabel(batch: Batch, replay: ReplayBuffer) -> Batch:
+        future = replay.future_index(batch["index"], torch.Generator().manual_seed(len(seen)))
+        seen.append(bool((replay.fields["episode"][future] == batch["episode"]).all()))
+        return {**batch, "next_obs": replay.fields["next_obs"][future], "relabelled": torch.ones(len(future))}
+
+    class Checks(ToOrigin):
+        def reward(self, batch: Batch) -> torch.Tensor:
+            assert "relabelled" in batch
+            return super().reward(batch)
+
+    train_sac(PointEnv(), Checks(), 120, seed=0, config=TINY, relabel=relabel)
+    assert len(seen) == 120 - TINY.learning_starts + 1 and all(seen)
+
+
 def test_replay_future_index_stays_in_episode():
     replay = ReplayBuffer(10, 1, 1)
     for episode_length in (4, 3, 5):
