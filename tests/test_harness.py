@@ -212,6 +212,15 @@ def test_killed_grid_resumes_without_losing_or_duplicating(tmp_path, cache):
     assert cells == {(t, s) for t in ("reach-v3", "drawer-close-v3") for s in (0, 1)}
 
 
+def test_several_submissions_run_breadth_first(tmp_path, cache):
+    first, second = _submission(tmp_path / "first"), _submission(tmp_path / "second")
+    records = run_grid([first, second], str(_suite(tmp_path)), seeds=[1], results_dir=tmp_path / "res", cache=cache,
+                       progress=False)
+    order = [(r["submission"]["name"], r["task"], r["seed"]) for r in records]
+    assert order == [("first", "reach-v3", 1), ("second", "reach-v3", 1),
+                     ("first", "drawer-close-v3", 1), ("second", "drawer-close-v3", 1)]
+
+
 def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, cache):
     from ifobench.harness.reproduce import reproduce
 

@@ -11,7 +11,8 @@ def register(groups: argparse._SubParsersAction) -> None:
     parser = groups.add_parser(NAME, help="train and evaluate submissions on a suite")
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="run every (task, seed) cell of a suite; finished cells are skipped")
-    run.add_argument("submission", help="submission folder, e.g. baselines/bc")
+    run.add_argument("submissions", nargs="+", help="submission folder(s), e.g. baselines/bc; several run breadth "
+                     "first (seed by seed, task by task, each submission in turn)")
     run.add_argument("--suite", required=True, help="suite name (benchmark/suites/<name>.toml) or path")
     run.add_argument("--seeds", type=int, nargs="+", help="seeds to run (default: the suite's)")
     run.add_argument("--tasks", nargs="+", help="tasks to run (default: the suite's)")
@@ -36,7 +37,7 @@ def _run(args: argparse.Namespace) -> int:
 
     results = Path(args.results) if args.results else RESULTS_DIR
     cache = Path(args.cache) if args.cache else DEMOS_CACHE
-    records = run_grid(args.submission, args.suite, args.seeds, args.tasks, args.workers, results, cache, threads=args.threads)
+    records = run_grid(args.submissions, args.suite, args.seeds, args.tasks, args.workers, results, cache, threads=args.threads)
     for r in records:
         print(f"{r['submission']['name']:<10} {r['task']:<26} seed {r['seed']}  success {r['evaluation']['success_rate']:.2f}"
               f"  env steps {r['env_steps']}  train {r['wall_time_s']['train']:.0f}s")

@@ -246,22 +246,30 @@ def cell_status(submission: Submission, suite: Suite, task: str, seed: int, resu
 
 
 def run_grid(
-    submission_dir: str | Path, suite_name: str, seeds: list[int] | None = None, tasks: list[str] | None = None,
-    workers: int = 1, results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE, progress: bool = True,
-    threads: int = 1,
+    submission_dirs: str | Path | list[str | Path], suite_name: str, seeds: list[int] | None = None,
+    tasks: list[str] | None = None, workers: int = 1, results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE,
+    progress: bool = True, threads: int = 1,
 ) -> list[dict[str, Any]]:
-    """Run every missing cell of the grid; finished cells are skipped (resume)."""
-    submission = load_submission(submission_dir)
+    """Run every missing cell of the grid; finished cells are skipped (resume).
+
+    With several submissions the cells go breadth first: seed by seed, task by task, every submission in turn, so
+    that an interrupted grid has covered as many methods and tasks as it could.
+    """
+    if isinstance(submission_dirs, (str, Path)):
+        submission_dirs = [submission_dirs]
+    submissions = [load_submission(d) for d in submission_dirs]
     suite = load_suite(suite_name)
     tasks = list(tasks or suite.tasks)
     unknown = [t for t in tasks if t not in suite.tasks]
     if unknown:
         raise ProtocolError(f"{suite.path}: task(s) {', '.join(unknown)} are not in suite '{suite.name}'")
-    cells = [(t, s) for s in (seeds if seeds is not None else suite.seeds) for t in tasks]
-    todo = [c for c in cells if not _finished(read_result(result_path(results_dir, suite.name, submission.name, *c)), suite)]
+    cells = [(sub, t, s) for s in (seeds if seeds is not None else suite.seeds) for t in tasks for sub in submissions]
+    todo = [c for c in cells
+            if not _finished(read_result(result_path(results_dir, suite.name, c[0].name, c[1], c[2])), suite)]
     records = []
-    bar = tqdm(todo, desc=f"{submission.name} on {suite.name}", unit="cell", disable=not progress)
-    for task, seed in bar:
-        bar.set_postfix_str(f"{task} seed {seed}")
+    names = "+".join(sub.name for sub in submissions)
+    bar = tqdm(todo, desc=f"{names} on {suite.name}", unit="cell", disable=not progress)
+    for submission, task, seed in bar:
+        bar.set_postfix_str(f"{submission.name} {task} seed {seed}")
         records.append(run_cell(submission, suite, task, seed, workers, results_dir, cache, threads, progress))
     return records
