@@ -1,8 +1,13 @@
-"""Checks shared by the converter tests: a sound dataset, and a bad input that leaves nothing behind."""
+"""Checks shared by the tests: a sound dataset, a bad input that leaves nothing behind, a CLI run killed midway."""
 
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 from ifobench.cli import main
@@ -37,3 +42,15 @@ def assert_refused(argv: list[str], out: Path, capsys, *fragments: str) -> str:
     assert not out.exists()
     assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]
     return err
+
+
+def kill_cli_when(argv: list[str], ready: Callable[[], bool], timeout: float = 240) -> None:
+    """Run ``ifobench argv`` in its own process and SIGKILL it as soon as ``ready()``; it must still be running."""
+    proc = subprocess.Popen([sys.executable, "-m", "ifobench.cli", *argv], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + timeout
+    while time.time() < deadline and not ready() and proc.poll() is None:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()

@@ -9,15 +9,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 import torch
 
+from _checks import kill_cli_when
 from ifobench.cli import main
 from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
@@ -107,21 +104,16 @@ def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp
     suite_file = tmp_path / "tiny.toml"
     suite_file.write_text(SUITE.replace("budget = 600", "budget = 1500").replace("checkpoints = 1", "checkpoints = 3"))
     results = tmp_path / "res"
-    cmd = [sys.executable, "-m", "ifobench.cli", "bench", "run", str(folder), "--suite", str(suite_file),
-           "--results", str(results), "--cache", str(cache)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     state = results / "tiny-adversarial/gaifo/reach-v3/.seed-0.policy.partial/state/harness.json"
-    deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None:
+
+    def saved_1000_steps() -> bool:
         try:
-            if json.loads(state.read_text())["envs"]["used"] >= 1000:
-                break
+            return json.loads(state.read_text())["envs"]["used"] >= 1000
         except (OSError, ValueError):
-            pass
-        time.sleep(0.02)
-    assert proc.poll() is None, proc.stderr.read()
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+            return False
+
+    kill_cli_when(["bench", "run", str(folder), "--suite", str(suite_file), "--results", str(results),
+                   "--cache", str(cache)], saved_1000_steps)
     assert not (results / "tiny-adversarial/gaifo/reach-v3/seed-0.json").exists()
     assert main(["bench", "status", str(folder), "--suite", str(suite_file), "--results", str(results)]) == 0
     assert "seed 0: trained 1000/1500" in capsys.readouterr().out

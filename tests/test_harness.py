@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _checks import kill_cli_when
 from ifobench.cli import main
 from ifobench.data import DatasetError
 from ifobench.harness.errors import BudgetExceeded, ProtocolError
@@ -190,16 +187,9 @@ def test_killed_grid_resumes_without_losing_or_duplicating(tmp_path, cache):
     submission = _submission(tmp_path / "walker", steps=600)
     suite = _suite(tmp_path)
     results = tmp_path / "res"
-    cmd = [sys.executable, "-m", "ifobench.cli", "bench", "run", str(submission), "--suite", str(suite),
-           "--results", str(results), "--cache", str(cache)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     first_cell = results / "tiny/walker/reach-v3/seed-0.json"
-    deadline = time.time() + 240
-    while time.time() < deadline and not first_cell.exists() and proc.poll() is None:
-        time.sleep(0.1)
-    assert proc.poll() is None, proc.stderr.read()
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    kill_cli_when(["bench", "run", str(submission), "--suite", str(suite), "--results", str(results),
+                   "--cache", str(cache)], first_cell.exists)
     done_before = {p: p.read_bytes() for p in results.rglob("seed-*.json")}
     assert first_cell in done_before and len(done_before) < 4
     records = run_grid(submission, str(suite), results_dir=results, cache=cache, progress=False)

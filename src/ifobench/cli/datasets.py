@@ -155,7 +155,8 @@ def _convert_hub(args: argparse.Namespace) -> int:
 def _calibrate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifobench.converters.calibration import Board, calibrate, check_new_file, write_camera
+    from ifobench.converters.calibration import Board, calibrate, write_camera
+    from ifobench.data.atomic import check_new_file
 
     board = Board(args.board, args.rows, args.cols, args.square, args.marker, args.dictionary)
     check_new_file(Path(args.out))

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from ifobench.data.atomic import write_text_atomic
+from ifobench.data.atomic import check_new_file, write_text_atomic
 from ifobench.data.errors import DatasetError
 
 BOARDS = ("checkerboard", "charuco")
@@ -166,12 +166,6 @@ def calibrate(images: list[str | Path], board: Board, progress: bool = True) -> 
     except cv2.error as e:
         raise DatasetError(used[0], f"calibration failed ({e.err}); are the views all alike?") from None
     return Calibration(matrix, distortion.ravel(), float(rms), size, used, skipped)
-
-
-def check_new_file(out: Path) -> None:
-    """An output file must be new: nothing is ever overwritten."""
-    if out.exists():
-        raise DatasetError(out, "output exists; choose a new --out or remove it")
 
 
 def write_camera(calibration: Calibration, board: Board, out: str | Path) -> Path:

@@ -18,6 +18,12 @@ def check_output_dir(out: Path) -> None:
         raise DatasetError(out, "output exists and is not empty; choose a new --out or remove it")
 
 
+def check_new_file(out: Path) -> None:
+    """An output file must be new: nothing is ever overwritten."""
+    if out.exists():
+        raise DatasetError(out, "output exists; choose a new --out or remove it")
+
+
 def temporary_sibling(out: Path) -> Path:
     """A fresh temporary directory next to ``out`` (same file system, so the final rename is atomic)."""
     out.parent.mkdir(parents=True, exist_ok=True)

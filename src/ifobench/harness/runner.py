@@ -75,6 +75,21 @@ def curve_goals(n: int) -> list[int]:
     return sorted({round(i * N_GOALS / n) for i in range(n)})
 
 
+HARNESS_STATE = "harness.json"
+"""The harness's side of a resumable save, beside the method's state in the same directory."""
+
+
+def saved_state(directory: Path | None, key: str) -> dict[str, Any] | None:
+    """The harness state saved in ``directory`` for the cell ``key``, or None (none there, or another cell's)."""
+    if directory is None:
+        return None
+    try:
+        state = json.loads((directory / HARNESS_STATE).read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return state if state.get("cell") == key else None
+
+
 def cell_key(submission: Submission, suite: Suite, task: str, seed: int) -> str:
     """What a saved training state must match to be resumed: the cell's config, the submission and the seed."""
     cell = {"cell": suite.cell_config(task), "submission": submission.as_dict(), "seed": seed}
@@ -84,7 +99,7 @@ def cell_key(submission: Submission, suite: Suite, task: str, seed: int) -> str:
 class TrainingLog:
     """Given to ``train`` as ``log``: ``log(**metrics)`` records metrics; ``log.checkpoint(policy)`` lets the
     harness measure the learning curve when the step count has passed the next curve point; ``log.checkpoints``
-    is where the method saves resumable state, together with the harness's own (``harness.json``)."""
+    is where the method saves resumable state, together with the harness's own (``HARNESS_STATE``)."""
 
     def __init__(self, suite: Suite, task: str, envs: TrainingEnvs, workdir: Path, submission: Submission,
                  workers: int, key: str):
@@ -106,15 +121,12 @@ class TrainingLog:
             "cell": self.key, "envs": self.envs.state(), "points": self.points, "curve": self.curve,
             "metrics": self.metrics[-50:], "segments": self.segments, "train_seconds": self.train_seconds(),
         }
-        write_json_atomic(directory / "harness.json", state)
+        write_json_atomic(directory / HARNESS_STATE, state)
 
     def resume(self) -> bool:
         """Load the harness's side of the latest save of this same cell; False when there is none."""
-        latest = self.checkpoints.latest()
-        if latest is None or not (latest / "harness.json").is_file():
-            return False
-        state = json.loads((latest / "harness.json").read_text())
-        if state["cell"] != self.key:
+        state = saved_state(self.checkpoints.latest(), self.key)
+        if state is None:
             return False
         self.envs.load(state["envs"])
         self.points, self.curve, self.metrics = state["points"], state["curve"], state["metrics"]
@@ -235,12 +247,8 @@ def cell_status(submission: Submission, suite: Suite, task: str, seed: int, resu
     record = read_result(path)
     if _finished(record, suite):
         return f"success {record['evaluation']['success_rate']:.2f}"
-    state = work_dir(path) / "state" / "harness.json"
-    try:
-        saved = json.loads(state.read_text())
-    except (OSError, json.JSONDecodeError):
-        return "to run"
-    if saved.get("cell") != cell_key(submission, suite, task, seed):
+    saved = saved_state(work_dir(path) / "state", cell_key(submission, suite, task, seed))
+    if saved is None:
         return "to run"
     return f"trained {saved['envs']['used']}/{suite.budget}"
 
