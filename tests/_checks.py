@@ -1,9 +1,11 @@
-"""Checks shared by the tests: a sound dataset, a bad input that leaves nothing behind, a CLI run killed midway."""
+"""Checks shared by the tests: a sound dataset, a bad input that leaves nothing behind, a CLI run killed midway,
+files as readable as the umask allows."""
 
 from __future__ import annotations
 
 import os
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -22,9 +24,20 @@ def open_lerobot(root: Path, **kwargs):
     return LeRobotDataset(f"local/{root.name}", root=root, **kwargs)
 
 
+def wrong_permissions(root: Path) -> dict[str, str]:
+    """Paths under ``root`` (and itself) whose mode is not what ``mkdir`` / ``open`` give under the umask: a tree
+    built in a ``mkdtemp`` / ``mkstemp`` sibling and renamed is otherwise private to its owner."""
+    mask = os.umask(0)
+    os.umask(mask)
+    modes = {p: stat.S_IMODE(p.stat().st_mode) for p in [root, *root.rglob("*")]}
+    return {str(p): oct(m) for p, m in modes.items() if m != (0o777 if p.is_dir() else 0o666) & ~mask}
+
+
 def assert_sound(root: Path, **kwargs):
-    """The dataset passes ``verify`` (and ``ifobench datasets verify``) and opens with ``LeRobotDataset``."""
+    """The dataset passes ``verify`` (and ``ifobench datasets verify``), is as readable as the umask allows, and
+    opens with ``LeRobotDataset``."""
     assert verify(root) == []
+    assert wrong_permissions(root) == {}
     assert main(["datasets", "verify", str(root)]) == 0
     dataset = open_lerobot(root, **kwargs)
     assert len(dataset) == dataset.meta.total_frames > 0

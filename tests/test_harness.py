@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _checks import kill_cli_when
+from _checks import kill_cli_when, wrong_permissions
 from ifobench.cli import main
 from ifobench.data import DatasetError
 from ifobench.harness.errors import BudgetExceeded, ProtocolError
@@ -206,6 +206,7 @@ def test_killed_grid_resumes_without_losing_or_duplicating(tmp_path, cache):
     assert len(after) == 4
     assert all(p.read_bytes() == b for p, b in done_before.items())
     assert not list(results.rglob("*.partial*"))
+    assert wrong_permissions(results) == {}
     cells = {(json.loads(p.read_text())["task"], json.loads(p.read_text())["seed"]) for p in after}
     assert cells == {(t, s) for t in ("reach-v3", "drawer-close-v3") for s in (0, 1)}
 

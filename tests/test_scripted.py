@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from _checks import wrong_permissions
 from ifobench.cli import main
 from ifobench.converters.scripted import ScriptedRecipe, convert_scripted, rollout
 from ifobench.data.verify import verify
@@ -49,6 +50,7 @@ def test_state_only_dataset_has_no_action_column(state_only_dataset):
     data_file = next((state_only_dataset / "data").rglob("*.parquet"))
     assert "action" not in pq.read_schema(data_file).names
     assert verify(state_only_dataset) == []
+    assert wrong_permissions(state_only_dataset) == {}
 
 
 def test_provenance_records_goals_and_expert_success(scripted_dataset):

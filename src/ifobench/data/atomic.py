@@ -24,10 +24,19 @@ def check_new_file(out: Path) -> None:
         raise DatasetError(out, "output exists; choose a new --out or remove it")
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def temporary_sibling(out: Path) -> Path:
-    """A fresh temporary directory next to ``out`` (same file system, so the final rename is atomic)."""
+    """A fresh temporary directory next to ``out`` (same file system, so the final rename is atomic), with the
+    permissions ``mkdir`` would give it (``mkdtemp`` alone makes it private to its owner)."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    return Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    tmp.chmod(0o777 & ~_umask())
+    return tmp
 
 
 def move_into_place(tmp: Path, out: Path) -> None:
@@ -42,10 +51,12 @@ def discard(tmp: Path) -> None:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    """Write ``text`` to ``path`` through a temporary file and a rename; the file gets the permissions ``open``
+    would give it (``mkstemp`` alone makes it private to its owner)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w") as f:
             f.write(text)
         os.replace(tmp, path)
