@@ -156,7 +156,8 @@ def test_notes_and_provenance(readme):
 def test_cli_builds_the_same_table(tmp_path, readme):
     out = tmp_path / "README.md"
     results = _write_results(tmp_path / "r")
-    args = build_parser().parse_args(["leaderboard", "build", "--results", str(results), "--out", str(out)])
+    args = build_parser().parse_args(["leaderboard", "build", "--results", str(results), "--out", str(out),
+                                      "--baselines", str(tmp_path / "no-submissions")])
     assert args.func(args) == 0  # not cli.main, which imports torch for its error types
     assert _table(out.read_text(), "ifo") == _table(readme, "ifo")
 
@@ -189,6 +190,21 @@ def test_cells_of_one_submission_with_different_hyperparameters_are_refused(tmp_
     stale.write_text(json.dumps(record))
     with pytest.raises(ValueError, match="submission 'gaifo': field 'submission.hyperparameters' of push-v3 seed 1"):
         build(results, tmp_path / "README.md")
+    assert not (tmp_path / "README.md").exists()
+
+
+def test_a_cell_made_before_its_submission_changed_is_refused(tmp_path):
+    results = _write_results(tmp_path / "r")
+    folder = tmp_path / "baselines" / "gaifo"
+    folder.mkdir(parents=True)
+    (folder / "submission.toml").write_text('name = "gaifo"\ntrack = "ifo"\nentry_point = "m:C"\n')
+    assert build(results, tmp_path / "README.md", tmp_path / "baselines").is_file()  # {} as recorded
+    (folder / "submission.toml").write_text('name = "gaifo"\ntrack = "ifo"\nentry_point = "m:C"\n'
+                                            "[hyperparameters]\nsteps = 2\n")
+    (tmp_path / "README.md").unlink()
+    with pytest.raises(ValueError, match="made with another entry point or other hyperparameters than") as error:
+        build(results, tmp_path / "README.md", tmp_path / "baselines")
+    assert str(error.value).startswith(str(results / "tiny" / "gaifo"))
     assert not (tmp_path / "README.md").exists()
 
 

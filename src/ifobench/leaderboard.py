@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 from collections import Counter
 from dataclasses import dataclass
 from functools import partial
@@ -117,12 +118,28 @@ def _field(record: Any, dotted: str, path: Path) -> Any:
     return value
 
 
-def load_cell(path: Path, results_dir: Path) -> Cell:
-    """Read one result file and check it against its place in the layout and against itself."""
+def _check_current(record: dict[str, Any], path: Path, baselines: Path) -> None:
+    """A cell of a submission kept under ``baselines`` must have been made with the entry point and hyperparameters
+    its ``submission.toml`` has now, so that no table shows an older configuration under the current name."""
+    toml_file = baselines / _field(record, "submission.folder", path) / "submission.toml"
+    if not toml_file.is_file():
+        return
+    current = tomllib.loads(toml_file.read_text())
+    made = (_field(record, "submission.entry_point", path), _field(record, "submission.hyperparameters", path))
+    if made != (current.get("entry_point"), current.get("hyperparameters", {})):
+        raise ValueError(f"{path}: made with another entry point or other hyperparameters than {toml_file} has now; "
+                         "re-run it (ifobench bench run does) or remove it")
+
+
+def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> Cell:
+    """Read one result file and check it against its place in the layout, against itself and, with ``baselines``,
+    against its submission's current ``submission.toml``."""
     try:
         record = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON ({e})") from None
+    if baselines is not None:
+        _check_current(record, path, baselines)
     get = partial(_field, record, path=path)
     if get("schema") != SCHEMA:
         raise ValueError(f"{path}: field 'schema' is {get('schema')!r}, expected {SCHEMA!r}")
@@ -158,10 +175,10 @@ def load_cell(path: Path, results_dir: Path) -> Cell:
     return cell
 
 
-def load_cells(results_dir: Path) -> list[Cell]:
+def load_cells(results_dir: Path, baselines: Path | None = None) -> list[Cell]:
     if not results_dir.is_dir():
         raise FileNotFoundError(f"{results_dir}: no such results directory")
-    return [load_cell(p, results_dir) for p in sorted(results_dir.glob("*/*/*/seed-*.json"))]
+    return [load_cell(p, results_dir, baselines) for p in sorted(results_dir.glob("*/*/*/seed-*.json"))]
 
 
 def make_row(cells: list[Cell]) -> Row:
@@ -376,10 +393,11 @@ def _label(results_dir: Path) -> str:
     return resolved.relative_to(REPO_ROOT).as_posix() if resolved.is_relative_to(REPO_ROOT) else str(resolved)
 
 
-def build(results_dir: Path, out: Path) -> Path:
-    """Read every result under ``results_dir`` and write the markdown leaderboard to ``out`` (atomically)."""
+def build(results_dir: Path, out: Path, baselines: Path | None = None) -> Path:
+    """Read every result under ``results_dir`` and write the markdown leaderboard to ``out`` (atomically); with
+    ``baselines``, every cell of a submission kept there must match its current ``submission.toml``."""
     results_dir = Path(results_dir)
-    cells = load_cells(results_dir)
+    cells = load_cells(results_dir, baselines)
     suites = dict.fromkeys(c.suite for c in cells)
     tables = [make_suite(s, [c for c in cells if c.suite == s]) for s in suites]
     write_text_atomic(Path(out), render(tables, _label(results_dir)))

@@ -13,6 +13,7 @@ def register(groups: argparse._SubParsersAction) -> None:
     build = commands.add_parser("build", help="write leaderboard/README.md from leaderboard/results")
     build.add_argument("--results", help="results directory (default: leaderboard/results)")
     build.add_argument("--out", help="output markdown file (default: leaderboard/README.md)")
+    build.add_argument("--baselines", help="submission folders the cells must match (default: baselines/)")
     build.set_defaults(func=_build)
     verify = commands.add_parser("verify", help="re-run one result cell and say whether it reproduces")
     verify.add_argument("result", help="a result JSON under leaderboard/results")
@@ -25,10 +26,12 @@ def register(groups: argparse._SubParsersAction) -> None:
 def _build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifobench.harness.results import RESULTS_DIR
+    from ifobench.harness.results import REPO_ROOT, RESULTS_DIR
     from ifobench.leaderboard import LEADERBOARD_README, build
 
-    out = build(Path(args.results) if args.results else RESULTS_DIR, Path(args.out) if args.out else LEADERBOARD_README)
+    results = Path(args.results) if args.results else RESULTS_DIR
+    baselines = Path(args.baselines) if args.baselines else REPO_ROOT / "baselines"
+    out = build(results, Path(args.out) if args.out else LEADERBOARD_README, baselines)
     print(f"wrote {out}")
     return 0
 
