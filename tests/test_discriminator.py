@@ -96,6 +96,40 @@ def test_airl_reward_is_f_minus_log_pi():
     torch.testing.assert_close(f.float(), shaped)
 
 
+def test_airl_reward_f_leaves_log_pi_to_the_optimiser():
+    expert = gaussian_trajectories(0.5, 2, 20, seed=3)
+    replay = filled_replay(gaussian_trajectories(0.0, 2, 20, seed=4))
+    agent = SACAgent(OBS, ACT, SACConfig(hidden=(16, 16)), seed=0)
+    reward = AdversarialReward(DiscriminatorConfig(loss="airl", hidden=(16, 16), airl_reward="f"), expert, OBS, ACT)
+    reward.bind(agent, replay)
+    batch = all_rows(replay)
+    with torch.no_grad():
+        f = reward.net(torch.cat([batch["obs"], batch["next_obs"]], -1))
+        torch.testing.assert_close(reward.reward(batch), f)
+        assert not torch.allclose(f, f - agent.log_prob(batch["obs"], batch["act"]))
+
+
+@pytest.mark.parametrize("density", ["current", "behaviour"])
+def test_airl_policy_logit_uses_the_configured_density(density: str):
+    expert = gaussian_trajectories(0.5, 2, 20, seed=3)
+    replay = filled_replay(gaussian_trajectories(0.0, 2, 20, seed=4))
+    batch = all_rows(replay)
+    batch["behaviour_log_prob"] = -torch.linspace(0.0, 5.0, len(batch["obs"]))[:, None]
+    agent = SACAgent(OBS, ACT, SACConfig(hidden=(16, 16)), seed=0)
+    config = DiscriminatorConfig(loss="airl", hidden=(16, 16), grad_penalty=0.0, airl_policy_density=density)
+    reward = AdversarialReward(config, expert, OBS, ACT)
+    reward.bind(agent, replay)
+    assert reward.uses_behaviour_log_prob == (density == "behaviour")
+    rows = torch.randint(len(reward.expert), (len(batch["obs"]),), generator=torch.Generator().set_state(
+        reward.generator.get_state()))
+    with torch.no_grad():
+        expert_logit = reward.net(reward.expert[rows]) - agent.log_prob(reward.expert[rows][:, :OBS], reward.expert_act[rows])
+        log_mu = batch["behaviour_log_prob"][:, 0] if density == "behaviour" else agent.log_prob(batch["obs"], batch["act"])
+        policy_logit = reward.net(torch.cat([batch["obs"], batch["next_obs"]], -1)) - log_mu
+        expected = float(nn.functional.softplus(-expert_logit).mean() + nn.functional.softplus(policy_logit).mean())
+    assert reward.update(batch, step=1)["disc_loss"] == pytest.approx(expected, rel=1e-5)
+
+
 class Constant(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return 0.0 * x.sum(-1) + 3.0

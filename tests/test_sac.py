@@ -166,6 +166,32 @@ def test_relabelled_batches_are_what_is_rewarded():
     assert len(seen) == 120 - TINY.learning_starts + 1 and all(seen)
 
 
+class KeepsReplay(ToOrigin):
+    """Asks for the behaviour log-probabilities and keeps the agent and replay to look at them."""
+
+    uses_behaviour_log_prob = True
+
+    def bind(self, agent, replay) -> None:
+        self.agent, self.replay = agent, replay
+
+
+def test_behaviour_log_prob_is_the_density_of_the_policy_that_acted():
+    model = KeepsReplay()
+    # the actor and its input never change (no learning, no running normalisation), so it can be asked again
+    frozen = SACConfig(**{**TINY.__dict__, "lr": 0.0, "normalize_obs": False})
+    train_sac(PointEnv(), model, 120, seed=0, config=frozen)
+    stored = model.replay.fields["behaviour_log_prob"][:120, 0]
+    warm = frozen.learning_starts
+    torch.testing.assert_close(stored[:warm], torch.full((warm,), -2 * np.log(2.0), dtype=torch.float32))
+    obs, act = model.replay.fields["obs"][warm:120], model.replay.fields["act"][warm:120]
+    inside = act.abs().max(-1).values < 0.99  # atanh of a saturated float32 action loses the digits
+    assert inside.sum() > 20
+    with torch.no_grad():
+        again = model.agent.log_prob(obs, act)
+    torch.testing.assert_close(stored[warm:][inside], again[inside], rtol=1e-3, atol=1e-3)
+    assert "behaviour_log_prob" not in ReplayBuffer(10, 2, 2).fields
+
+
 def test_replay_future_index_stays_in_episode():
     replay = ReplayBuffer(10, 1, 1)
     for episode_length in (4, 3, 5):

@@ -9,12 +9,25 @@ and a shaping potential h:
     max_D  E_{pi_E}[log D] + E_pi[log(1 - D)]
     reward r(s, a, s') = log D - log(1 - D) = f(s, a, s') - log pi(a|s)
 
-``log pi(a|s)`` is the current SAC actor's density of the stored (or, for expert rows, the demonstrated) action,
-so AIRL needs the expert's actions: oracle track. The paper optimises the policy with TRPO on fresh on-policy
-rollouts; here, as for every baseline, the policy is the shared off-policy SAC and D is trained on replayed policy
-transitions (whose log pi is re-evaluated under the current actor), with a gradient penalty the paper does not have.
-The -log pi term of the reward is SAC's own entropy bonus once more, so the reward's entropy weight is
-1 + alpha.
+For expert rows ``log pi(a|s)`` is the current SAC actor's density of the demonstrated action, so AIRL needs the
+expert's actions: oracle track. The paper optimises the policy with TRPO on fresh on-policy rollouts; here, as for
+every baseline, the policy is the shared off-policy SAC and D is trained on replayed policy transitions, with a
+gradient penalty the paper does not have.
+
+Two changes make AIRL's discriminator and reward fit off-policy SAC (``submission.toml``):
+
+- ``airl_policy_density = "behaviour"``: the policy rows' logit is f - log mu(a|s), with mu the policy that took
+  the replayed action (its log-probability stored when it acted; -A log 2 for the uniform warm-up). The paper's
+  policy rows are fresh samples of the current pi, so mu = pi there. Evaluating the current actor on actions that
+  older policies took instead gives log-densities of -20 (median; 1%: -104) on reach-v3, so D separates on them
+  alone.
+- ``airl_reward = "f"``: maximising E[sum f - log pi] is entropy-regularised RL on f, and SAC adds -alpha log pi of
+  fresh actions itself (as implementations that hand PPO f or g do). The paper's f - log pi of *replayed* actions
+  pays +20 to +100 for actions the current actor would no longer take.
+
+With the paper's two choices, reach-v3 seed 0 scored 0.04 (random 0.02): at 10k steps the reward was +85, the
+critic loss 2.5e5 and D's loss 97. With both changes, a 20k-step probe of the same cell trained stably (critic loss
+about 1, D's loss 0.1-0.7) and tripled the dense-reward return at 20k steps (1,319 against 405).
 """
 
 from __future__ import annotations

@@ -6,8 +6,10 @@ Convention: the discriminator's output ``D`` is the probability that a sample co
 - GAIL (Ho & Ermon 2016) on (s, a), GAIfO (Torabi et al. 2018) on (s, s') or windows of k states:
   loss  -E_E[log D] - E_pi[log(1 - D)],  reward  -log(1 - D) = softplus(logit).
 - AIRL (Fu et al. 2018): f(s, s') = g(s) + gamma h(s') - h(s),  D = exp(f) / (exp(f) + pi(a|s)), so
-  logit(D) = f - log pi(a|s); same loss on that logit; reward  log D - log(1 - D) = f - log pi(a|s).
-  (Meta-World never terminates, so h(s') is never masked.)
+  logit(D) = f - log pi(a|s), with pi of replayed policy rows the current actor or the policy that took the
+  action (``airl_policy_density``); same loss on that logit; reward  log D - log(1 - D) = f - log pi(a|s), or f
+  alone when the optimiser adds its own entropy term (``airl_reward``). (Meta-World never terminates, so h(s') is
+  never masked.)
 - AMP (Peng et al. 2021): least-squares loss  E_E[(D - 1)^2] + E_pi[(D + 1)^2]  on the raw output D;
   reward  max(0, 1 - 0.25 (D - 1)^2)  in [0, 1].
 - Gradient penalty  w/2 E[|grad_x D(x)|^2]  on expert samples (AMP) or on expert/policy interpolates.
@@ -60,6 +62,12 @@ class DiscriminatorConfig:
     """where the gradient penalty is taken"""
     gamma: float = 0.99
     """AIRL's discount in f = g(s) + gamma h(s') - h(s)"""
+    airl_reward: Literal["f_minus_log_pi", "f"] = "f_minus_log_pi"
+    """AIRL's reward: the paper's log D - log(1 - D) = f - log pi(a|s), or f, leaving -log pi to an optimiser
+    that maximises entropy itself (SAC's -alpha log pi of fresh actions)"""
+    airl_policy_density: Literal["current", "behaviour"] = "current"
+    """the density in the logit f - log pi(a|s) of replayed policy rows: the current actor's (the paper, whose
+    policy rows are fresh on-policy samples), or that of the policy that took the action, stored when it acted"""
 
 
 def window_rows(replay: ReplayBuffer, index: torch.Tensor, k: int) -> torch.Tensor:
@@ -192,6 +200,7 @@ class AdversarialReward:
         self.generator = torch.Generator().manual_seed(seed)
         self.agent: SACAgent | None = None
         self.replay: ReplayBuffer | None = None
+        self.uses_behaviour_log_prob = config.loss == "airl" and config.airl_policy_density == "behaviour"
 
     def bind(self, agent: SACAgent, replay: ReplayBuffer) -> None:
         self.agent, self.replay = agent, replay
@@ -214,7 +223,11 @@ class AdversarialReward:
         elif c.loss == "airl":
             d = self.features.dim // 2
             expert_logit = expert_out - self._log_pi(expert_x[:, :d], self.expert_act[rows])
-            loss = bce_loss(expert_logit, policy_out - self._log_pi(batch["obs"], batch["act"], batch.get("z")))
+            if self.uses_behaviour_log_prob:
+                policy_log_pi = batch["behaviour_log_prob"][:, 0]
+            else:
+                policy_log_pi = self._log_pi(batch["obs"], batch["act"], batch.get("z"))
+            loss = bce_loss(expert_logit, policy_out - policy_log_pi)
         else:
             loss = bce_loss(expert_out, policy_out)
         penalty = torch.zeros(())
@@ -247,5 +260,7 @@ class AdversarialReward:
         if self.config.loss == "lsq":
             return amp_reward(out)
         if self.config.loss == "airl":
+            if self.config.airl_reward == "f":
+                return out
             return airl_reward(out, self._log_pi(batch["obs"], batch["act"], batch.get("z")))
         return gail_reward(out)

@@ -27,6 +27,8 @@ class RewardModel(Protocol):
     - ``bind(agent, replay)``: called once before training, for rewards that need the policy (AIRL's
       ``log pi(a|s)``, via ``agent.log_prob``) or the replay (windows of past states).
     - ``uses_env_reward: bool``: store the environment's reward as ``batch["env_reward"]``.
+    - ``uses_behaviour_log_prob: bool``: store ``log mu(a|s)`` of the policy that took each action (the actor of
+      that step, or the uniform warm-up policy) as ``batch["behaviour_log_prob"]``.
     - ``state() -> (tensors, meta)`` and ``load(tensors, meta)``: what a resumable checkpoint must hold (required
       of a model with ``update``; conditioners and relabellings that keep state offer the same pair).
     """

@@ -96,14 +96,16 @@ class SACAgent:
         return x if z is None else torch.cat([x, z], dim=-1)
 
     @torch.inference_mode()
-    def explore(self, obs: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
-        """A stochastic action for one observation."""
+    def explore(self, obs: np.ndarray, z: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """A stochastic action for one observation, and its log-probability."""
         x = torch.as_tensor(obs, dtype=torch.float32)[None]
         x = self.inputs(x, None if z is None else torch.as_tensor(z, dtype=torch.float32)[None])
-        return self.actor.sample(x, self.generator)[0][0].numpy()
+        action, log_prob = self.actor.sample(x, self.generator)
+        return action[0].numpy(), float(log_prob[0])
 
-    def random_action(self) -> np.ndarray:
-        return (torch.rand(self.act_dim, generator=self.generator) * 2.0 - 1.0).numpy()
+    def random_action(self) -> tuple[np.ndarray, float]:
+        """A uniform action in [-1, 1]^A, and its log-density -A log 2."""
+        return (torch.rand(self.act_dim, generator=self.generator) * 2.0 - 1.0).numpy(), -self.act_dim * math.log(2.0)
 
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor, z: torch.Tensor | None = None) -> torch.Tensor:
         """``log pi(a|s)`` of raw observations and stored actions under the current actor."""
@@ -279,9 +281,12 @@ def train_sac(
     cond_dim = conditioner.dim if conditioner is not None else 0
     agent = SACAgent(obs_dim, act_dim, config, seed, cond_dim)
     uses_env_reward = getattr(reward_model, "uses_env_reward", False)
+    uses_behaviour_log_prob = getattr(reward_model, "uses_behaviour_log_prob", False)
     extra = {"z": cond_dim} if cond_dim else {}
     if uses_env_reward:
         extra["env_reward"] = 1
+    if uses_behaviour_log_prob:
+        extra["behaviour_log_prob"] = 1
     replay = ReplayBuffer(config.buffer_size, obs_dim, act_dim, extra)
     step, last_checkpoint = 0, 0
     if checkpoint is not None and not isinstance(checkpoint, CheckpointDir):
@@ -301,13 +306,15 @@ def train_sac(
     agent.norm.update(obs)
     z = conditioner.sample(obs) if conditioner is not None else None
     while step < budget:
-        action = agent.random_action() if step < config.learning_starts else agent.explore(obs, z)
+        action, log_prob = agent.random_action() if step < config.learning_starts else agent.explore(obs, z)
         next_obs, env_reward, terminated, truncated, _ = env.step(action)
         step += 1
         agent.norm.update(next_obs)
         fields: dict[str, Any] = {} if z is None else {"z": z}
         if uses_env_reward:
             fields["env_reward"] = float(env_reward)
+        if uses_behaviour_log_prob:
+            fields["behaviour_log_prob"] = log_prob
         replay.add(obs, action, next_obs, terminated, **fields)
         obs = next_obs
 
