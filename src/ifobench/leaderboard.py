@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ifobench.data.atomic import write_text_atomic
-from ifobench.harness.results import SCHEMA
+from ifobench.harness.results import SCHEMA, made_with
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 LEADERBOARD_README = REPO_ROOT / "leaderboard" / "README.md"
@@ -125,8 +125,8 @@ def _check_current(record: dict[str, Any], path: Path, baselines: Path) -> None:
     if not toml_file.is_file():
         return
     current = tomllib.loads(toml_file.read_text())
-    made = (_field(record, "submission.entry_point", path), _field(record, "submission.hyperparameters", path))
-    if made != (current.get("entry_point"), current.get("hyperparameters", {})):
+    recorded = {key: _field(record, f"submission.{key}", path) for key in ("entry_point", "hyperparameters")}
+    if not made_with(recorded, current.get("entry_point"), current.get("hyperparameters", {})):
         raise ValueError(f"{path}: made with another entry point or other hyperparameters than {toml_file} has now; "
                          "re-run it (ifobench bench run does) or remove it")
 

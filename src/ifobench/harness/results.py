@@ -34,6 +34,11 @@ def read_result(path: Path) -> dict[str, Any] | None:
     return record if record.get("schema") == SCHEMA and "evaluation" in record else None
 
 
+def made_with(recorded: dict[str, Any], entry_point: str, hyperparameters: dict[str, Any]) -> bool:
+    """Whether a result's ``submission`` record was made with this entry point and these hyperparameters."""
+    return recorded["entry_point"] == entry_point and recorded["hyperparameters"] == hyperparameters
+
+
 def _git(*args: str) -> str | None:
     try:
         return subprocess.run(["git", *args], cwd=REPO_ROOT, capture_output=True, text=True, check=True).stdout.strip()

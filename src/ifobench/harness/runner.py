@@ -38,7 +38,7 @@ from ifobench.data.provenance import sha256_file
 from ifobench.envs import N_GOALS
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
 from ifobench.harness.errors import ProtocolError
-from ifobench.harness.results import REPO_ROOT, RESULTS_DIR, SCHEMA, read_result, result_path, run_provenance
+from ifobench.harness.results import REPO_ROOT, RESULTS_DIR, SCHEMA, made_with, read_result, result_path, run_provenance
 from ifobench.harness.submission import CHECKPOINT_SUFFIXES, Submission, load_submission
 from ifobench.harness.suite import Suite, cell_config, load_suite
 from ifobench.harness.training_env import TrainingEnvs
@@ -278,8 +278,7 @@ def _finished(record: dict[str, Any] | None, suite: Suite, submission: Submissio
     return (
         record is not None
         and cell_config(record["config"], record["task"]) == suite.cell_config(record["task"])
-        and record["submission"]["entry_point"] == submission.entry_point
-        and record["submission"]["hyperparameters"] == submission.hyperparameters
+        and made_with(record["submission"], submission.entry_point, submission.hyperparameters)
     )
 
 
