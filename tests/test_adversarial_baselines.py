@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from _checks import kill_cli_when
+from _checks import kill_cli_when, wrong_permissions
 from ifobench.cli import main
 from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
@@ -127,3 +127,4 @@ def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp
     assert resumed["evaluation"]["episodes"] == straight["evaluation"]["episodes"]
     assert resumed["checkpoint"]["files"] == straight["checkpoint"]["files"]
     assert not list(results.rglob("*.partial*"))
+    assert wrong_permissions(results) == {} and wrong_permissions(tmp_path / "straight") == {}

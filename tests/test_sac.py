@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from _checks import wrong_permissions
 from ifobench.rl import Batch, EnvReward, ReplayBuffer, SACConfig, SACPolicy, train_sac
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
 from ifobench.rl.goals import RandomGoalTask
@@ -74,6 +75,7 @@ def test_policy_save_load_is_bit_exact(tmp_path: Path):
     obs = np.random.default_rng(1).uniform(-1, 1, (5, 2))
     np.testing.assert_array_equal(policy.act(obs), loaded.act(obs))
     assert {p.name for p in (tmp_path / "policy").iterdir()} == {"tensors.safetensors", "meta.json"}
+    assert wrong_permissions(tmp_path / "policy") == {}
 
 
 def test_resume_continues_identically(tmp_path: Path):
@@ -98,6 +100,7 @@ def test_resume_restores_a_learned_reward_too(tmp_path: Path):
     obs = np.random.default_rng(4).uniform(-1, 1, (9, 2))
     np.testing.assert_array_equal(resumed.act(obs), straight.act(obs))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    assert wrong_permissions(tmp_path / "run") == {}
 
 
 def test_a_learning_reward_without_state_is_not_checkpointed(tmp_path: Path):

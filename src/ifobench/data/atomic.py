@@ -39,6 +39,14 @@ def temporary_sibling(out: Path) -> Path:
     return tmp
 
 
+def give_default_modes(root: Path) -> None:
+    """Give ``root`` and everything under it the modes ``mkdir`` / ``open`` would give under the umask: some
+    writers (safetensors' ``save_file``) create files private to their owner."""
+    mask = _umask()
+    for path in [root, *root.rglob("*")]:
+        path.chmod((0o777 if path.is_dir() else 0o666) & ~mask)
+
+
 def move_into_place(tmp: Path, out: Path) -> None:
     """Rename a finished temporary directory onto ``out`` (which must be absent or empty)."""
     if out.exists():

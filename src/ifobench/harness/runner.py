@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from ifobench.converters.scripted import ScriptedRecipe, convert_scripted
 from ifobench.data import load_demos
-from ifobench.data.atomic import write_json_atomic
+from ifobench.data.atomic import give_default_modes, write_json_atomic
 from ifobench.data.download import card_for_recipe, check_files
 from ifobench.data.provenance import sha256_file
 from ifobench.envs import N_GOALS
@@ -191,10 +191,11 @@ def cell_lock_file(result_file: Path) -> Path:
 
 
 def save_policy(policy, directory: Path, submission: Submission) -> PolicyRef:
-    """Save a policy without pickle: only safetensors and JSON files are allowed."""
+    """Save a policy without pickle: only safetensors and JSON files are allowed; they get the umask's modes."""
     shutil.rmtree(directory, ignore_errors=True)
     directory.mkdir(parents=True)
     policy.save(directory)
+    give_default_modes(directory)
     bad = [p.name for p in directory.rglob("*") if p.is_file() and p.suffix not in CHECKPOINT_SUFFIXES]
     if bad:
         raise ProtocolError(f"submission '{submission.name}': field 'save': wrote {bad}; only safetensors and JSON are allowed")

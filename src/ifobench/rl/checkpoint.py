@@ -11,6 +11,8 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from ifobench.data.atomic import give_default_modes
+
 TENSORS = "tensors.safetensors"
 META = "meta.json"
 
@@ -21,6 +23,7 @@ def save_checkpoint(directory: str | Path, tensors: dict[str, torch.Tensor], met
     directory.mkdir(parents=True, exist_ok=True)
     save_file({k: v.detach().contiguous() for k, v in tensors.items()}, str(directory / TENSORS))
     (directory / META).write_text(json.dumps(meta, indent=2, sort_keys=True))
+    give_default_modes(directory)
 
 
 def load_checkpoint(directory: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
