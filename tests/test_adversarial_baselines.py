@@ -18,10 +18,12 @@ from _checks import kill_cli_when, wrong_permissions
 from ifobench.cli import main
 from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
-from ifobench.harness.runner import run_cell, run_grid
+from ifobench.harness.evaluate import run_group
+from ifobench.harness.runner import curve_goals, run_cell, run_grid
 from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
 from ifobench.rl.imitation import expert_trajectories
+from ifobench.rl.sac import SACPolicy
 
 REPO = Path(__file__).resolve().parents[1]
 METHODS = {"gail": "oracle", "gaifo": "ifo", "airl": "oracle", "amp": "ifo"}
@@ -125,6 +127,9 @@ def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp
     assert resumed["env_steps"] == straight["env_steps"] == 1500
     assert resumed["curve"] == straight["curve"] and [p["env_steps"] for p in resumed["curve"]] == [500, 1000, 1500]
     assert resumed["evaluation"]["episodes"] == straight["evaluation"]["episodes"]
+    final = SACPolicy.load(results / "tiny-adversarial/gaifo/reach-v3/seed-0.policy")
+    (episode,) = run_group(final, "reach-v3", 2027, curve_goals(1))
+    assert resumed["curve"][-1]["mean_return"] == episode.episode_return  # the last curve point is the final policy
     assert resumed["checkpoint"]["files"] == straight["checkpoint"]["files"]
     assert not list(results.rglob("*.partial*"))
     assert wrong_permissions(results) == {} and wrong_permissions(tmp_path / "straight") == {}

@@ -328,11 +328,13 @@ def train_sac(
                 reward = reward_model.reward(batch)
             metrics.update(agent.update(batch, reward))
 
-        if log is not None and step % config.log_every == 0:
-            log(step, {k: float(v) for k, v in metrics.items()}, agent.policy())
-        if terminated or truncated:
+        episode_over = terminated or truncated
+        if episode_over:  # before ``log``: a policy logged at an episode end normalises as the final one would
             replay.end_episode()
             agent.norm.freeze()
+        if log is not None and step % config.log_every == 0:
+            log(step, {k: float(v) for k, v in metrics.items()}, agent.policy())
+        if episode_over:
             if checkpoint is not None and step - last_checkpoint >= config.checkpoint_every:
                 checkpoint.save(lambda d: _save(d, agent, replay, parts, step, config))
                 last_checkpoint = step
