@@ -128,7 +128,7 @@ def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp
     assert resumed["curve"] == straight["curve"] and [p["env_steps"] for p in resumed["curve"]] == [500, 1000, 1500]
     assert resumed["evaluation"]["episodes"] == straight["evaluation"]["episodes"]
     final = SACPolicy.load(results / "tiny-adversarial/gaifo/reach-v3/seed-0.policy")
-    (episode,) = run_group(final, "reach-v3", 2027, curve_goals(1))
+    (episode,) = run_group(final, "reach-v3", load_suite(suite_file).evaluation.goal_seed, curve_goals(1))
     assert resumed["curve"][-1]["mean_return"] == episode.episode_return  # the last curve point is the final policy
     assert resumed["checkpoint"]["files"] == straight["checkpoint"]["files"]
     assert not list(results.rglob("*.partial*"))
