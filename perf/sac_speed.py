@@ -4,7 +4,8 @@ Settings: reach-v3 with Meta-World's dense reward, random goal per episode, 256x
 step per env step, the given torch thread count, no observation normalisation (SB3 has none). Only the steps after
 ``learning_starts`` are timed (those are the ones with updates). Runs alternate (SB3, ours, SB3, ours, ...) so that
 load from other processes hits both alike. Each pair also prints the arithmetic ceiling: the multiply-adds of one
-update divided by the float32 GEMM rate measured on this machine at the update's own shapes, i.e. the steps/s no
+update divided by the machine's float32 GEMM rate, measured in the same run at 256x256x256 (the update's size) and
+at 1024x1024x1024 (large enough to reach the cores' peak); the faster of the two gives the steps/s that no
 implementation of these settings can exceed here.
 
     .venv/bin/python perf/sac_speed.py --steps 3000 --learning-starts 1000 --repeats 1
@@ -86,10 +87,10 @@ def main() -> None:
     for r in range(args.repeats):
         a = sb3(args.steps, args.learning_starts, args.threads, r)
         b = ours(args.steps, args.learning_starts, args.threads, r)
-        rate = gemm_rate(args.threads)
-        ceiling = rate * 1e9 / update_flops()
-        print(f"run {r}: SB3 {a:6.1f} steps/s | ifobench {b:6.1f} steps/s | ratio {b / a:4.2f}x | GEMM {rate:5.1f} "
-              f"GFLOP/s -> ceiling {ceiling:5.1f} steps/s = {ceiling / a:4.2f}x SB3", flush=True)
+        small, large = gemm_rate(args.threads, 256), gemm_rate(args.threads, 1024, repeats=20)
+        ceiling = max(small, large) * 1e9 / update_flops()
+        print(f"run {r}: SB3 {a:6.1f} steps/s | ifobench {b:6.1f} steps/s | ratio {b / a:4.2f}x | GEMM {small:5.1f} "
+              f"(1024: {large:5.1f}) GFLOP/s -> ceiling {ceiling:5.1f} steps/s = {ceiling / a:4.2f}x SB3", flush=True)
 
 
 if __name__ == "__main__":
