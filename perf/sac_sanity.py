@@ -9,6 +9,12 @@ ever true. Goal: at least 90% within 100k steps on reach-v3. Takes long (run it 
 
 With ``--checkpoint`` a stopped run continues from its latest save (every 10k steps) when started again (not
 bit-exactly: the training-goal generator starts afresh).
+
+``--impl sb3`` trains Stable-Baselines3's SAC instead, at the core's settings (256x256 MLPs, batch 256, lr 3e-4,
+gamma 0.99, tau 0.005, 1000 random steps, one gradient step per env step, automatic temperature from 1.0 with
+target -|A|, bootstrapping through the 500-step truncation), on the same training goals, reward and evaluation,
+so the two learning curves can be put side by side. SB3 has no observation normalisation: compare it with
+``--no-normalize`` (no ``--checkpoint`` for SB3).
 """
 
 from __future__ import annotations
@@ -16,12 +22,62 @@ from __future__ import annotations
 import argparse
 import time
 
+import gymnasium as gym
+import numpy as np
+import torch
+
 from ifobench.envs import EVAL_GOAL_SEED, HORIZON, N_GOALS, MetaWorldTask
 from ifobench.rl import EnvReward, SACConfig, SACPolicy, train_sac
 from ifobench.rl.goals import RandomGoalTask
 
 
-def success_rate(policy: SACPolicy, env: MetaWorldTask) -> float:
+class ScaledReward(gym.RewardWrapper):
+    """Meta-World's reward times ``scale``, for SB3 (the core gets it through ``EnvReward``)."""
+
+    def __init__(self, env: gym.Env, scale: float):
+        super().__init__(env)
+        self.scale = scale
+
+    def reward(self, reward: float) -> float:
+        return self.scale * reward
+
+
+class SB3Policy:
+    """An SB3 model's deterministic action, behind the ``act``/``reset`` interface of ``SACPolicy``."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return self.model.predict(obs, deterministic=True)[0]
+
+    def reset(self) -> None:
+        pass
+
+
+def train_sb3(env: gym.Env, steps: int, seed: int, config: SACConfig, log) -> None:
+    """Stable-Baselines3's SAC at the core's hyperparameters, calling ``log(step, metrics, policy)`` every
+    ``config.log_every`` env steps."""
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Evaluate(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % config.log_every == 0:
+                values = self.model.logger.name_to_value
+                log(self.num_timesteps, {k.split("/")[-1]: v for k, v in values.items() if k.startswith("train/")},
+                    SB3Policy(self.model))
+            return True
+
+    torch.set_num_threads(config.num_threads)
+    model = SAC("MlpPolicy", env, learning_rate=config.lr, buffer_size=config.buffer_size,
+                learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
+                gamma=config.gamma, train_freq=1, gradient_steps=1, ent_coef=f"auto_{config.init_alpha}",
+                target_entropy="auto", policy_kwargs={"net_arch": list(config.hidden)}, device="cpu", seed=seed)
+    model.learn(steps, callback=Evaluate())
+
+
+def success_rate(policy: SACPolicy | SB3Policy, env: MetaWorldTask) -> float:
     """Fraction of the 50 evaluation goals on which the policy succeeds within the horizon."""
     successes = 0
     for goal in range(N_GOALS):
@@ -48,18 +104,25 @@ def main() -> None:
                         help="factor on Meta-World's reward (0.1: [0, 10] per step becomes [0, 1], the range of the "
                              "imitation rewards; measured 90%% at 60k steps against 76%% with 1.0)")
     parser.add_argument("--checkpoint", help="directory for resumable state (resumes from it when present)")
+    parser.add_argument("--impl", choices=("ifobench", "sb3"), default="ifobench", help="whose SAC to train")
+    parser.add_argument("--no-normalize", action="store_true", help="no observation normalisation (as SB3)")
     args = parser.parse_args()
     eval_env = MetaWorldTask(args.task, goal_seed=EVAL_GOAL_SEED)
     start = time.perf_counter()
 
-    def log(step: int, metrics: dict[str, float], policy: SACPolicy) -> None:
+    def log(step: int, metrics: dict[str, float], policy: SACPolicy | SB3Policy) -> None:
         rate = success_rate(policy, eval_env)
         losses = " ".join(f"{k}={v:.3g}" for k, v in metrics.items())
         print(f"step {step:7d}  success {rate:5.0%}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
 
-    config = SACConfig(num_threads=args.threads, log_every=args.eval_every)
+    config = SACConfig(num_threads=args.threads, log_every=args.eval_every, normalize_obs=not args.no_normalize)
     env = RandomGoalTask(args.task, goal_seed=0, seed=args.seed)
-    train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=args.checkpoint)
+    if args.impl == "sb3":
+        if args.checkpoint or not args.no_normalize:
+            parser.error("--impl sb3 needs --no-normalize and takes no --checkpoint")
+        train_sb3(ScaledReward(env, args.reward_scale), args.steps, args.seed, config, log)
+    else:
+        train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=args.checkpoint)
 
 
 if __name__ == "__main__":
