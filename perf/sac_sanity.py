@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -45,8 +47,8 @@ class ScaledReward(gym.RewardWrapper):
 class SB3Policy:
     """An SB3 model's deterministic action, behind the ``act``/``reset`` interface of ``SACPolicy``."""
 
-    def __init__(self, model):
-        self.model = model
+    def __init__(self, model: Any):
+        self.model = model  # a stable_baselines3.SAC (imported lazily: a dev-only dependency)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return self.model.predict(obs, deterministic=True)[0]
@@ -55,7 +57,8 @@ class SB3Policy:
         pass
 
 
-def train_sb3(env: gym.Env, steps: int, seed: int, config: SACConfig, log) -> None:
+def train_sb3(env: gym.Env, steps: int, seed: int, config: SACConfig,
+              log: Callable[[int, dict[str, float], SB3Policy], None]) -> None:
     """Stable-Baselines3's SAC at the core's hyperparameters, calling ``log(step, metrics, policy)`` every
     ``config.log_every`` env steps."""
     from stable_baselines3 import SAC
