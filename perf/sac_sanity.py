@@ -57,11 +57,21 @@ class SB3Policy:
         pass
 
 
+def sb3_sac(env: gym.Env, seed: int, config: SACConfig) -> Any:
+    """Stable-Baselines3's SAC (a dev-only dependency) at the core's hyperparameters, with ``config``'s threads."""
+    from stable_baselines3 import SAC
+
+    torch.set_num_threads(config.num_threads)
+    return SAC("MlpPolicy", env, learning_rate=config.lr, buffer_size=config.buffer_size,
+               learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
+               gamma=config.gamma, train_freq=1, gradient_steps=1, ent_coef=f"auto_{config.init_alpha}",
+               target_entropy="auto", policy_kwargs={"net_arch": list(config.hidden)}, device="cpu", seed=seed)
+
+
 def train_sb3(env: gym.Env, steps: int, seed: int, config: SACConfig,
               log: Callable[[int, dict[str, float], SB3Policy], None]) -> None:
     """Stable-Baselines3's SAC at the core's hyperparameters, calling ``log(step, metrics, policy)`` every
     ``config.log_every`` env steps."""
-    from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Evaluate(BaseCallback):
@@ -72,12 +82,7 @@ def train_sb3(env: gym.Env, steps: int, seed: int, config: SACConfig,
                     SB3Policy(self.model))
             return True
 
-    torch.set_num_threads(config.num_threads)
-    model = SAC("MlpPolicy", env, learning_rate=config.lr, buffer_size=config.buffer_size,
-                learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
-                gamma=config.gamma, train_freq=1, gradient_steps=1, ent_coef=f"auto_{config.init_alpha}",
-                target_entropy="auto", policy_kwargs={"net_arch": list(config.hidden)}, device="cpu", seed=seed)
-    model.learn(steps, callback=Evaluate())
+    sb3_sac(env, seed, config).learn(steps, callback=Evaluate())
 
 
 def success_rate(policy: SACPolicy | SB3Policy, env: MetaWorldTask) -> float:

@@ -20,6 +20,7 @@ import torch
 
 from ifobench.rl import EnvReward, SACConfig, train_sac
 from ifobench.rl.goals import RandomGoalTask
+from sac_sanity import sb3_sac  # perf/ is on sys.path when this script runs
 
 
 def ours(steps: int, learning_starts: int, threads: int, seed: int) -> float:
@@ -32,7 +33,6 @@ def ours(steps: int, learning_starts: int, threads: int, seed: int) -> float:
 
 
 def sb3(steps: int, learning_starts: int, threads: int, seed: int) -> float:
-    from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Clock(BaseCallback):
@@ -43,12 +43,10 @@ def sb3(steps: int, learning_starts: int, threads: int, seed: int) -> float:
                 self.start = time.perf_counter()
             return True
 
-    torch.set_num_threads(threads)
     env = RandomGoalTask("reach-v3", goal_seed=0, seed=seed)
-    model = SAC("MlpPolicy", env, learning_starts=learning_starts, batch_size=256, train_freq=1, gradient_steps=1,
-                buffer_size=learning_starts + steps, device="cpu", seed=seed)
+    config = SACConfig(learning_starts=learning_starts, buffer_size=learning_starts + steps, num_threads=threads)
     clock = Clock()
-    model.learn(learning_starts + steps, callback=clock)
+    sb3_sac(env, seed, config).learn(learning_starts + steps, callback=clock)
     return steps / (time.perf_counter() - clock.start)
 
 
