@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import platform
 import textwrap
 from pathlib import Path
 
@@ -14,6 +16,7 @@ from ifobench.cli import main
 from ifobench.data import DatasetError
 from ifobench.harness.errors import BudgetExceeded, ProtocolError
 from ifobench.harness.evaluate import PolicyRef, evaluate
+from ifobench.harness.results import run_provenance
 from ifobench.harness.runner import cell_lock_file, file_lock, run_cell, run_grid, save_policy, thinned
 from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
@@ -129,6 +132,13 @@ def test_training_metrics_are_thinned_over_the_whole_run():
     assert len(kept) == 200 and kept[-1] == records[-1]
     assert {b["env_steps"] - a["env_steps"] for a, b in zip(kept, kept[1:])} == {500}
     assert thinned(records[:150], limit=200) == records[:150]
+
+
+def test_provenance_names_the_cpu_so_wall_clock_can_be_compared():
+    machine = run_provenance()["machine"]
+    assert machine.startswith(platform.machine()) and machine.endswith(f", {os.cpu_count()} CPUs")
+    if Path("/proc/cpuinfo").is_file():
+        assert len(machine) > len(f"{platform.machine()}, {os.cpu_count()} CPUs")
 
 
 def test_stepping_past_the_budget_fails(tmp_path, cache):

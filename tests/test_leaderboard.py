@@ -57,7 +57,8 @@ def _record(submission: str, track: str, task: str, seed: int, successes: int) -
         "checkpoint": {"path": f"leaderboard/checkpoints/tiny/{submission}/{task}/seed-{seed}", "policy_class": "m:P",
                        "files": {}},
         "config": suite,
-        "provenance": {"git_commit": "c0ffee" * 7, "git_dirty": False, "lock_sha256": "10c4" * 16, "versions": {}},
+        "provenance": {"git_commit": "c0ffee" * 7, "git_dirty": False, "lock_sha256": "10c4" * 16, "versions": {},
+                       "machine": "x86_64 Test CPU, 2 CPUs"},
     }
 
 
@@ -150,6 +151,7 @@ def test_notes_and_provenance(readme):
     assert "Wilson score interval" in readme and "stratified bootstrap" in readme
     assert "- `bc` (oracle): bc et al. 2020" in readme
     assert "`c0ffeec0ffee` (14 cells)" in readme and "`10c410c410c4` (14 cells)" in readme
+    assert "machines `x86_64 Test CPU, 2 CPUs` (14 cells)" in readme
     assert "ifobench leaderboard verify" in readme and "/tiny/bc/reach-v3/seed-0.json`" in readme
 
 

@@ -53,6 +53,7 @@ class Cell:
     git_commit: str | None
     git_dirty: bool
     lock_sha256: str | None
+    machine: str
     hyperparameters: str
     """the submission's hyperparameters as canonical JSON: one submission's cells must share them"""
     curve: tuple[tuple[int, float], ...] = ()
@@ -165,6 +166,7 @@ def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> C
         git_commit=get("provenance.git_commit"),
         git_dirty=bool(get("provenance.git_dirty")),
         lock_sha256=get("provenance.lock_sha256"),
+        machine=get("provenance.machine"),
         hyperparameters=json.dumps(get("submission.hyperparameters"), sort_keys=True),
         curve=tuple((int(_field(p, "env_steps", path)), float(_field(p, "success_rate", path))) for p in get("curve")),
     )
@@ -342,11 +344,12 @@ def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
     versions = sorted({c.suite_version for c in table.cells})
     commits = _counts([(c.git_commit or "unknown")[:12] + (" dirty" if c.git_dirty else "") for c in table.cells])
     locks = _counts([(c.lock_sha256 or "unknown")[:12] for c in table.cells])
+    machines = _counts([c.machine for c in table.cells])
     verify = f"ifobench leaderboard verify {results_label}"
     return [
         f"Provenance: suite version(s) {', '.join(map(str, versions))} (a cell is kept across versions only while "
         f"its demos, budget and evaluation are unchanged); git commits {commits}; "
-        f"lock sha256 {locks}. Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
+        f"lock sha256 {locks}; machines {machines} (wall-clock compares only on one machine). Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
         f"for example `{verify}/{table.cells[0].relative.as_posix()}`.",
         "",
     ]

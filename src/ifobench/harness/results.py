@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import platform
 import subprocess
 from importlib.metadata import version
@@ -46,6 +47,18 @@ def _git(*args: str) -> str | None:
         return None
 
 
+def machine_name() -> str:
+    """Architecture, CPU model (from ``/proc/cpuinfo`` where there is one) and CPU count, e.g.
+    ``x86_64 Intel(R) Xeon(R) Processor, 2 CPUs``: wall-clock times are only comparable on the same machine."""
+    model = platform.processor()
+    try:
+        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{platform.machine()} {model}".strip() + f", {os.cpu_count()} CPUs"
+
+
 def run_provenance() -> dict[str, Any]:
     """Code, lock and machine the result was produced with."""
     lock = REPO_ROOT / "requirements.lock"
@@ -56,5 +69,5 @@ def run_provenance() -> dict[str, Any]:
         "lock_sha256": hashlib.sha256(lock.read_bytes()).hexdigest() if lock.is_file() else None,
         "versions": {p: version(p) for p in ("torch", "mujoco", "metaworld", "lerobot", "numpy")},
         "python": platform.python_version(),
-        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "machine": machine_name(),
     }
