@@ -349,7 +349,8 @@ def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
     return [
         f"Provenance: suite version(s) {', '.join(map(str, versions))} (a cell is kept across versions only while "
         f"its demos, budget and evaluation are unchanged); git commits {commits}; "
-        f"lock sha256 {locks}; machines {machines} (wall-clock compares only on one machine). Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
+        f"lock sha256 {locks}; machines {machines} (wall-clock compares only on one machine). "
+        f"Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
         f"for example `{verify}/{table.cells[0].relative.as_posix()}`.",
         "",
     ]
