@@ -50,12 +50,11 @@ def _git(*args: str) -> str | None:
 def machine_name() -> str:
     """Architecture, CPU model (from ``/proc/cpuinfo`` where there is one) and CPU count, e.g.
     ``x86_64 Intel(R) Xeon(R) Processor, 2 CPUs``: wall-clock times are only comparable on the same machine."""
-    model = platform.processor()
     try:
         model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
                      if line.startswith("model name"))
     except (OSError, StopIteration):
-        pass
+        model = platform.processor()  # may run `uname -p`, so only where /proc/cpuinfo has no model
     return f"{platform.machine()} {model}".strip() + f", {os.cpu_count()} CPUs"
 
 
