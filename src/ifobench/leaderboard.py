@@ -336,7 +336,7 @@ def render_notes(table: SuiteTable) -> list[str]:
 
 
 def _counts(values: list[str]) -> str:
-    return ", ".join(f"`{v}` ({n} cells)" for v, n in sorted(Counter(values).items()))
+    return ", ".join(f"`{v}` ({n} cell{'s' if n > 1 else ''})" for v, n in sorted(Counter(values).items()))
 
 
 def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
