@@ -225,3 +225,13 @@ def test_learning_curves_mean_over_seeds_and_the_drop_from_best(readme):
     assert rows[("`gaifo`", "`push-v3`")] == ["2", "0.60", "0.30", "0.30"]
     assert rows[("`bc`", "`reach-v3`")] == ["2", "1.00", "0.70", "0.30"]
     assert not any(name in ("`expert`", "`random`") for name, _ in rows)  # references do not train
+
+
+def test_per_seed_rates_show_the_spread_the_pooled_interval_hides(readme):
+    section = readme.split("### Per seed (seeds 0, 1)")[1].split("\n\n")[1]
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")[1:]]
+            for line in section.splitlines()[2:]}
+    assert list(rows) == ["`bc`", "`expert`", "`gaifo`", "`random`"]
+    assert rows["`gaifo`"] == ["0.60 / 0.60", "0.40 / 0.20"]
+    assert rows["`bc`"] == ["0.60 / 0.80", "– / –"]
+    assert rows["`expert`"] == ["1.00 / 1.00", "0.80 / 1.00"]

@@ -316,7 +316,8 @@ def render_notes(table: SuiteTable) -> list[str]:
     """How each column is computed, and each submission's paper."""
     return [
         f"- Per task: success rate over the evaluation episodes of every seed present, pooled, with a 95% Wilson "
-        f"score interval over those episodes; (n) is the number of seeds; {MISSING} is a task with no result.",
+        f"score interval over those episodes (it does not count the spread between seeds: see **Per seed**); (n) is "
+        f"the number of seeds; {MISSING} is a task with no result.",
         f"- **IQM** and **mean** of the per-seed success rates over all seeds and tasks, with 95% stratified "
         f"bootstrap intervals (rliable, percentile method, {BOOTSTRAP_REPS} replications, numpy seed "
         f"{BOOTSTRAP_SEED}); only for submissions with all {table.expected} cells ({len(table.tasks)} tasks x "
@@ -377,8 +378,24 @@ def render_curves(table: SuiteTable) -> list[str]:
     return [*lines, ""]
 
 
+def render_seeds(table: SuiteTable) -> list[str]:
+    """Each seed's success rate, so that the spread between seeds, which the pooled Wilson interval does not
+    count, can be read off."""
+    seeds = sorted({c.seed for c in table.cells})
+    rates = {(c.submission, c.task, c.seed): c.successes / c.episodes for c in table.cells}
+    header = ["submission", *(f"`{t}`" for t in table.tasks)]
+    lines = [f"### Per seed (seeds {', '.join(map(str, seeds))})", "", "| " + " | ".join(header) + " |",
+             "|" + " --- |" * len(header)]
+    for name in sorted(r.name for r in table.rows):
+        per_task = [" / ".join(f"{rates[name, t, s]:.2f}" if (name, t, s) in rates else MISSING for s in seeds)
+                    for t in table.tasks]
+        lines.append("| " + " | ".join([f"`{name}`", *per_task]) + " |")
+    return [*lines, ""]
+
+
 def render(tables: list[SuiteTable], results_label: str) -> str:
-    """The whole leaderboard: per suite, the ``ifo`` table, then the ``oracle`` table, then the notes."""
+    """The whole leaderboard: per suite, the ``ifo`` table, the ``oracle`` table, the per-seed rates, the learning
+    curves, the notes and the provenance."""
     lines = ["# ifobench leaderboard", "", f"Written by `ifobench leaderboard build` from `{results_label}`.", ""]
     if not tables:
         lines += ["No results yet.", ""]
@@ -387,7 +404,8 @@ def render(tables: list[SuiteTable], results_label: str) -> str:
         ranking = ranked(table)
         for track in TRACKS:
             lines += render_track(table, ranking, track)
-        lines += render_curves(table) + render_notes(table) + render_provenance(table, results_label)
+        lines += render_seeds(table) + render_curves(table) + render_notes(table)
+        lines += render_provenance(table, results_label)
     return "\n".join(lines)
 
 
