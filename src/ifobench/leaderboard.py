@@ -278,6 +278,15 @@ def _task_cell(score: TaskScore | None) -> str:
     return f"{_interval(score.rate, *wilson_interval(score.successes, score.episodes))} ({len(score.seed_rates)})"
 
 
+def _table_row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _table_head(header: list[str]) -> list[str]:
+    """A markdown table's header line and its separator."""
+    return [_table_row(header), "|" + " --- |" * len(header)]
+
+
 def ranked(table: SuiteTable) -> list[tuple[Row, list[str]]]:
     """Every row with its rendered aggregate columns, best IQM first; incomplete rows last, by name."""
     expert = next((r for r in table.rows if r.name == EXPERT), None)
@@ -301,14 +310,14 @@ def render_track(table: SuiteTable, ranking: list[tuple[Row, list[str]]], track:
     lines = [f"### Track `{track}`: {TRACKS[track]}", ""]
     if not any(r.track == track for r in table.rows):
         lines += [f"No `{track}` submission yet.", ""]
-    lines += ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines += _table_head(header)
     for row, aggregates in ranking:
         if row.track not in (track, REFERENCE):
             continue
         name = f"`{row.name}`" + (" *(reference)*" if row.track == REFERENCE else "")
         tasks = [_task_cell(row.tasks.get(t)) for t in table.tasks]
         usage = [f"{row.env_steps:,.0f}", f"{row.wall_time_s:,.1f}", f"{row.cells}/{table.expected}"]
-        lines.append("| " + " | ".join([name, *tasks, *aggregates, *usage]) + " |")
+        lines.append(_table_row([name, *tasks, *aggregates, *usage]))
     return [*lines, ""]
 
 
@@ -368,13 +377,13 @@ def render_curves(table: SuiteTable) -> list[str]:
         return []
     steps = sorted({s for cells in curves.values() for c in cells for s, _ in c.curve})
     header = ["submission", "task", "seeds", *(f"{s / 1000:g}k" for s in steps), "best − final"]
-    lines = ["### Learning curves", "", "| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines = ["### Learning curves", "", *_table_head(header)]
     for (submission, task), cells in sorted(curves.items(), key=lambda kv: (kv[0][0], table.tasks.index(kv[0][1]))):
         points = [dict(c.curve) for c in cells]
         means = [np.mean([p[s] for p in points if s in p]) if any(s in p for p in points) else None for s in steps]
         drop = np.mean([max(p.values()) - p[max(p)] for p in points])
         row = [f"`{submission}`", f"`{task}`", str(len(cells)), *(MISSING if m is None else f"{m:.2f}" for m in means)]
-        lines.append("| " + " | ".join([*row, f"{drop:.2f}"]) + " |")
+        lines.append(_table_row([*row, f"{drop:.2f}"]))
     return [*lines, ""]
 
 
@@ -384,12 +393,11 @@ def render_seeds(table: SuiteTable) -> list[str]:
     seeds = sorted({c.seed for c in table.cells})
     rates = {(c.submission, c.task, c.seed): c.successes / c.episodes for c in table.cells}
     header = ["submission", *(f"`{t}`" for t in table.tasks)]
-    lines = [f"### Per seed (seeds {', '.join(map(str, seeds))})", "", "| " + " | ".join(header) + " |",
-             "|" + " --- |" * len(header)]
+    lines = [f"### Per seed (seeds {', '.join(map(str, seeds))})", "", *_table_head(header)]
     for name in sorted(r.name for r in table.rows):
         per_task = [" / ".join(f"{rates[name, t, s]:.2f}" if (name, t, s) in rates else MISSING for s in seeds)
                     for t in table.tasks]
-        lines.append("| " + " | ".join([f"`{name}`", *per_task]) + " |")
+        lines.append(_table_row([f"`{name}`", *per_task]))
     return [*lines, ""]
 
 
