@@ -13,7 +13,16 @@ import numpy as np
 import pytest
 
 from ifobench.cli import build_parser
-from ifobench.leaderboard import aggregate, build, iqm, load_cells, make_suite, wilson_interval
+from ifobench.data.errors import DatasetError
+from ifobench.leaderboard import (
+    aggregate,
+    build,
+    iqm,
+    load_cells,
+    make_suite,
+    probability_of_improvement,
+    wilson_interval,
+)
 
 TASKS = ("reach-v3", "push-v3")
 EPISODES = 5
@@ -235,3 +244,48 @@ def test_per_seed_rates_show_the_spread_the_pooled_interval_hides(readme):
     assert rows["`gaifo`"] == ["0.60 / 0.60", "0.40 / 0.20"]
     assert rows["`bc`"] == ["0.60 / 0.80", "– / –"]
     assert rows["`expert`"] == ["1.00 / 1.00", "0.80 / 1.00"]
+
+
+def _comparisons(tmp_path: Path, pairs: list[tuple[str, str]]) -> Path:
+    path = tmp_path / "comparisons.toml"
+    path.write_text("".join(f'[[comparison]]\nfirst = "{a}"\nsecond = "{b}"\nquestion = "{a} or {b}?"\n'
+                            for a, b in pairs))
+    return path
+
+
+def test_paired_comparisons_by_hand(tmp_path):
+    results = _write_results(tmp_path / "r")
+    pairs = _comparisons(tmp_path, [("gaifo", "expert"), ("gaifo", "bc"), ("gaifo", "airl")])
+    readme = build(results, tmp_path / "README.md", comparisons=pairs).read_text()
+    section = readme.split("### Paired comparisons")[1].split("\n\n")
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")[1:]]
+            for line in section[1].splitlines()[2:]}
+    assert list(rows) == ["`gaifo` − `expert`", "`gaifo` − `bc`"]  # airl has no cells: not shown
+    # gaifo reach [0.6, 0.6], push [0.4, 0.2]; expert reach [1, 1], push [0.8, 1]: differences -0.4 and -0.6.
+    # Resampled, gaifo's mean is 0.4 to 0.5 and expert's 0.9 to 1.0, each end with probability 1/4 * 1/4 > 2.5%;
+    # gaifo never beats expert and never ties.
+    assert rows["`gaifo` − `expert`"] == ["-0.40 (2)", "-0.60 (2)", "-0.50 [-0.60, -0.40]", "0.00 [0.00, 0.00]"]
+    # bc has no push-v3 result: reach (0.6 - 0.6 + 0.6 - 0.8) / 2, and no aggregate
+    assert rows["`gaifo` − `bc`"] == ["-0.10 (2)", "–", "incomplete", "incomplete"]
+    assert "- `gaifo` − `bc`: gaifo or bc?" in section[2]
+    assert "### Paired comparisons" not in build(results, tmp_path / "plain.md").read_text()
+
+
+def test_probability_of_improvement_matches_rliable():
+    from rliable import metrics
+
+    rng = np.random.default_rng(0)
+    for runs_x, runs_y, tasks in [(1, 1, 1), (3, 3, 5), (2, 4, 3), (5, 3, 7)]:
+        x, y = rng.integers(0, 4, (runs_x, tasks)) / 4, rng.integers(0, 4, (runs_y, tasks)) / 4  # with ties
+        assert probability_of_improvement(x, y) == pytest.approx(metrics.probability_of_improvement(x, y))
+    assert probability_of_improvement(x, x) == 0.5
+
+
+def test_bad_comparisons_file_is_named(tmp_path):
+    results = _write_results(tmp_path / "r")
+    bad = tmp_path / "comparisons.toml"
+    bad.write_text('[[comparison]]\nfirst = "gaifo"\nquestion = "?"\n')
+    with pytest.raises(DatasetError, match="field 'comparison\\[0\\].second': missing") as error:
+        build(results, tmp_path / "README.md", comparisons=bad)
+    assert str(error.value).startswith(str(bad))
+    assert not (tmp_path / "README.md").exists()

@@ -2,9 +2,10 @@
 
 One file per cell, ``<suite>/<submission>/<task>/seed-<n>.json``, becomes one row per submission in one table per
 suite and track. The ``ifo`` and ``oracle`` tables follow each other and both show the ``reference`` rows (the
-scripted expert and random) as bounds, so a reader sees how much is lost without actions. Aggregates follow
-Agarwal et al. 2021, Deep Reinforcement Learning at the Edge of the Statistical Precipice (IQM and mean with
-stratified bootstrap intervals, computed with rliable).
+scripted expert and random) as bounds; the pairs of ``benchmark/comparisons.toml`` (such as GAIfO against GAIL,
+which differ only in whether the discriminator reads the expert's actions) get a table of paired differences.
+Aggregates follow Agarwal et al. 2021, Deep Reinforcement Learning at the Edge of the Statistical Precipice (IQM,
+mean and probability of improvement with stratified bootstrap intervals, computed with rliable).
 """
 
 from __future__ import annotations
@@ -21,10 +22,12 @@ from typing import Any
 import numpy as np
 
 from ifobench.data.atomic import write_text_atomic
+from ifobench.data.tomlfile import read_toml
 from ifobench.harness.results import SCHEMA, made_with
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 LEADERBOARD_README = REPO_ROOT / "leaderboard" / "README.md"
+COMPARISONS = REPO_ROOT / "benchmark" / "comparisons.toml"
 TRACKS = {"ifo": "observations only, no actions", "oracle": "observations and the expert's actions"}
 REFERENCE = "reference"
 EXPERT = "expert"
@@ -107,6 +110,24 @@ class SuiteTable:
     @property
     def expected(self) -> int:
         return len(self.tasks) * self.n_seeds
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Two submissions that differ in one thing; the table reports ``first`` minus ``second``."""
+
+    first: str
+    second: str
+    question: str
+
+
+def load_comparisons(path: Path) -> list[Comparison]:
+    """The ``[[comparison]]`` tables of ``path``, each with ``first``, ``second`` and ``question``."""
+    comparisons = []
+    for table in read_toml(path).tables("comparison"):
+        table.check_unknown({"first", "second", "question"})
+        comparisons.append(Comparison(table.get("first", str), table.get("second", str), table.get("question", str)))
+    return comparisons
 
 
 def _field(record: Any, dotted: str, path: Path) -> Any:
@@ -244,21 +265,45 @@ def _iqm_and_mean(scores: np.ndarray) -> np.ndarray:
     return np.array([iqm(scores), metrics.aggregate_mean(scores)])
 
 
-def aggregate(row: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """IQM and mean of the per-seed success rates (point, and 95% stratified bootstrap interval as [[lo], [hi]]).
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X > Y) per task, ties counting one half, mean over tasks (runs x tasks matrices): rliable's
+    ``metrics.probability_of_improvement`` (Mann-Whitney U / (n m)) without scipy's per-call overhead."""
+    pairs = x[:, None, :] - y[None, :, :]
+    return float(((pairs > 0).mean((0, 1)) + 0.5 * (pairs == 0).mean((0, 1))).mean())
 
-    rliable draws its resamples from numpy's global RNG; it is seeded for each row, so a row's interval does not
-    depend on which other submissions are in the table, and restored afterwards."""
+
+def _difference_and_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.array([x.mean() - y.mean(), probability_of_improvement(x, y)])
+
+
+def _bootstrap(scores: np.ndarray | list[np.ndarray], func: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``func`` of the runs x tasks matrix ``scores`` (or of a list of them, resampled independently) and its 95%
+    stratified bootstrap interval as [[lo], [hi]] (rliable). rliable draws from numpy's global RNG: it is seeded for
+    each call, so that a row's interval does not depend on the other rows, and restored afterwards."""
     from rliable import library as rly
 
-    scores = np.array([row.tasks[t].seed_rates for t in tasks]).T  # runs x tasks
     state = np.random.get_state()
     np.random.seed(BOOTSTRAP_SEED)
     try:
-        points, intervals = rly.get_interval_estimates({row.name: scores}, _iqm_and_mean, reps=BOOTSTRAP_REPS)
+        points, intervals = rly.get_interval_estimates({"x": scores}, func, reps=BOOTSTRAP_REPS)
     finally:
         np.random.set_state(state)
-    return points[row.name], intervals[row.name]
+    return points["x"], intervals["x"]
+
+
+def _seed_matrix(row: Row, tasks: tuple[str, ...]) -> np.ndarray:
+    return np.array([row.tasks[t].seed_rates for t in tasks]).T  # runs x tasks
+
+
+def aggregate(row: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """IQM and mean of the per-seed success rates (point, and 95% stratified bootstrap interval as [[lo], [hi]])."""
+    return _bootstrap(_seed_matrix(row, tasks), _iqm_and_mean)
+
+
+def compare(first: Row, second: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Mean success of ``first`` minus that of ``second`` and P(first > second) (Agarwal et al. 2021, Section 4.3),
+    over per-seed success rates, each with its 95% stratified bootstrap interval, the two resampled independently."""
+    return _bootstrap([_seed_matrix(first, tasks), _seed_matrix(second, tasks)], _difference_and_improvement)
 
 
 def expert_normalised(row: Row, expert: Row | None, tasks: tuple[str, ...]) -> float | None:
@@ -387,6 +432,48 @@ def render_curves(table: SuiteTable) -> list[str]:
     return [*lines, ""]
 
 
+def _signed_interval(point: float, lo: float, hi: float) -> str:
+    return f"{point:+.2f} [{lo:+.2f}, {hi:+.2f}]"
+
+
+def render_comparisons(table: SuiteTable, comparisons: list[Comparison]) -> list[str]:
+    """Every comparison whose two submissions both have cells in this suite: per task, the mean over the seeds both
+    have of first's success rate minus second's; over the whole suite, once both are complete, the mean difference
+    and the probability that first beats second on a task."""
+    rows = {r.name: r for r in table.rows}
+    shown = [c for c in comparisons if c.first in rows and c.second in rows]
+    if not shown:
+        return []
+    rates = {(c.submission, c.task, c.seed): c.successes / c.episodes for c in table.cells}
+    header = ["first − second", *(f"`{t}`" for t in table.tasks), "mean difference", "P(first > second)"]
+    lines = ["### Paired comparisons", "", *_table_head(header)]
+    for comparison in shown:
+        first, second = rows[comparison.first], rows[comparison.second]
+        per_task = []
+        for task in table.tasks:
+            seeds = [s for (n, t, s) in rates if (n, t) == (first.name, task) and (second.name, task, s) in rates]
+            differences = [rates[first.name, task, s] - rates[second.name, task, s] for s in seeds]
+            per_task.append(f"{np.mean(differences):+.2f} ({len(seeds)})" if seeds else MISSING)
+        if first.complete(table.tasks, table.n_seeds) and second.complete(table.tasks, table.n_seeds):
+            points, intervals = compare(first, second, table.tasks)
+            aggregates = [_signed_interval(points[0], *intervals[:, 0]), _interval(points[1], *intervals[:, 1])]
+        else:
+            aggregates = ["incomplete"] * 2
+        lines.append(_table_row([f"`{first.name}` − `{second.name}`", *per_task, *aggregates]))
+    return [
+        *lines,
+        "",
+        *(f"- `{c.first}` − `{c.second}`: {c.question}" for c in shown),
+        f"- Per task: mean over the seeds both have ((n) of them) of the difference in success rate. **mean "
+        f"difference** over all seeds and tasks, and **P(first > second)**, the probability that a run of first beats "
+        f"a run of second on a task, ties counting one half, mean over tasks (Agarwal et al. 2021): with 95% "
+        f"stratified bootstrap intervals, the two submissions resampled independently (rliable, "
+        f"{BOOTSTRAP_REPS} replications, numpy seed {BOOTSTRAP_SEED}); only once both have all {table.expected} "
+        f"cells, otherwise *incomplete*.",
+        "",
+    ]
+
+
 def render_seeds(table: SuiteTable) -> list[str]:
     """Each seed's success rate, so that the spread between seeds, which the pooled Wilson interval does not
     count, can be read off."""
@@ -401,9 +488,9 @@ def render_seeds(table: SuiteTable) -> list[str]:
     return [*lines, ""]
 
 
-def render(tables: list[SuiteTable], results_label: str) -> str:
-    """The whole leaderboard: per suite, the ``ifo`` table, the ``oracle`` table, the per-seed rates, the learning
-    curves, the notes and the provenance."""
+def render(tables: list[SuiteTable], results_label: str, comparisons: list[Comparison] = ()) -> str:
+    """The whole leaderboard: per suite, the ``ifo`` table, the ``oracle`` table, the paired comparisons, the
+    per-seed rates, the learning curves, the notes and the provenance."""
     lines = ["# ifobench leaderboard", "", f"Written by `ifobench leaderboard build` from `{results_label}`.", ""]
     if not tables:
         lines += ["No results yet.", ""]
@@ -412,6 +499,7 @@ def render(tables: list[SuiteTable], results_label: str) -> str:
         ranking = ranked(table)
         for track in TRACKS:
             lines += render_track(table, ranking, track)
+        lines += render_comparisons(table, list(comparisons))
         lines += render_seeds(table) + render_curves(table) + render_notes(table)
         lines += render_provenance(table, results_label)
     return "\n".join(lines)
@@ -423,12 +511,14 @@ def _label(results_dir: Path) -> str:
     return resolved.relative_to(REPO_ROOT).as_posix() if resolved.is_relative_to(REPO_ROOT) else str(resolved)
 
 
-def build(results_dir: Path, out: Path, baselines: Path | None = None) -> Path:
+def build(results_dir: Path, out: Path, baselines: Path | None = None, comparisons: Path | None = None) -> Path:
     """Read every result under ``results_dir`` and write the markdown leaderboard to ``out`` (atomically); with
-    ``baselines``, every cell of a submission kept there must match its current ``submission.toml``."""
+    ``baselines``, every cell of a submission kept there must match its current ``submission.toml``; with
+    ``comparisons``, a toml of ``[[comparison]]`` pairs, the paired comparisons are shown too."""
     results_dir = Path(results_dir)
+    pairs = load_comparisons(comparisons) if comparisons is not None else []
     cells = load_cells(results_dir, baselines)
     suites = dict.fromkeys(c.suite for c in cells)
     tables = [make_suite(s, [c for c in cells if c.suite == s]) for s in suites]
-    write_text_atomic(Path(out), render(tables, _label(results_dir)))
+    write_text_atomic(Path(out), render(tables, _label(results_dir), pairs))
     return Path(out)

@@ -14,6 +14,7 @@ def register(groups: argparse._SubParsersAction) -> None:
     build.add_argument("--results", help="results directory (default: leaderboard/results)")
     build.add_argument("--out", help="output markdown file (default: leaderboard/README.md)")
     build.add_argument("--baselines", help="submission folders the cells must match (default: baselines/)")
+    build.add_argument("--comparisons", help="pairs of submissions to compare (default: benchmark/comparisons.toml)")
     build.set_defaults(func=_build)
     verify = commands.add_parser("verify", help="re-run one result cell and say whether it reproduces")
     verify.add_argument("result", help="a result JSON under leaderboard/results")
@@ -27,11 +28,12 @@ def _build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ifobench.harness.results import REPO_ROOT, RESULTS_DIR
-    from ifobench.leaderboard import LEADERBOARD_README, build
+    from ifobench.leaderboard import COMPARISONS, LEADERBOARD_README, build
 
     results = Path(args.results) if args.results else RESULTS_DIR
     baselines = Path(args.baselines) if args.baselines else REPO_ROOT / "baselines"
-    out = build(results, Path(args.out) if args.out else LEADERBOARD_README, baselines)
+    comparisons = Path(args.comparisons) if args.comparisons else COMPARISONS
+    out = build(results, Path(args.out) if args.out else LEADERBOARD_README, baselines, comparisons)
     print(f"wrote {out}")
     return 0
 
