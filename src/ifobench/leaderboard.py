@@ -301,7 +301,7 @@ def aggregate(row: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]
 
 
 def compare(first: Row, second: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """Mean success of ``first`` minus that of ``second`` and P(first > second) (Agarwal et al. 2021, Section 4.3),
+    """Mean success of ``first`` minus that of ``second`` and P(first > second) (Agarwal et al. 2021),
     over per-seed success rates, each with its 95% stratified bootstrap interval, the two resampled independently."""
     return _bootstrap([_seed_matrix(first, tasks), _seed_matrix(second, tasks)], _difference_and_improvement)
 
