@@ -14,6 +14,7 @@ import json
 import math
 import tomllib
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -436,7 +437,13 @@ def _signed_interval(point: float, lo: float, hi: float) -> str:
     return f"{point:+.2f} [{lo:+.2f}, {hi:+.2f}]"
 
 
-def render_comparisons(table: SuiteTable, comparisons: list[Comparison]) -> list[str]:
+def _seed_rates(table: SuiteTable) -> tuple[list[int], dict[tuple[str, str, int], float]]:
+    """The seeds present, and each cell's success rate by (submission, task, seed)."""
+    rates = {(c.submission, c.task, c.seed): c.successes / c.episodes for c in table.cells}
+    return sorted({seed for _, _, seed in rates}), rates
+
+
+def render_comparisons(table: SuiteTable, comparisons: Sequence[Comparison]) -> list[str]:
     """Every comparison whose two submissions both have cells in this suite: per task, the mean over the seeds both
     have of first's success rate minus second's; over the whole suite, once both are complete, the mean difference
     and the probability that first beats second on a task."""
@@ -444,16 +451,16 @@ def render_comparisons(table: SuiteTable, comparisons: list[Comparison]) -> list
     shown = [c for c in comparisons if c.first in rows and c.second in rows]
     if not shown:
         return []
-    rates = {(c.submission, c.task, c.seed): c.successes / c.episodes for c in table.cells}
+    seeds, rates = _seed_rates(table)
     header = ["first − second", *(f"`{t}`" for t in table.tasks), "mean difference", "P(first > second)"]
     lines = ["### Paired comparisons", "", *_table_head(header)]
     for comparison in shown:
         first, second = rows[comparison.first], rows[comparison.second]
         per_task = []
         for task in table.tasks:
-            seeds = [s for (n, t, s) in rates if (n, t) == (first.name, task) and (second.name, task, s) in rates]
-            differences = [rates[first.name, task, s] - rates[second.name, task, s] for s in seeds]
-            per_task.append(f"{np.mean(differences):+.2f} ({len(seeds)})" if seeds else MISSING)
+            shared = [s for s in seeds if (first.name, task, s) in rates and (second.name, task, s) in rates]
+            differences = [rates[first.name, task, s] - rates[second.name, task, s] for s in shared]
+            per_task.append(f"{np.mean(differences):+.2f} ({len(shared)})" if shared else MISSING)
         if first.complete(table.tasks, table.n_seeds) and second.complete(table.tasks, table.n_seeds):
             points, intervals = compare(first, second, table.tasks)
             aggregates = [_signed_interval(points[0], *intervals[:, 0]), _interval(points[1], *intervals[:, 1])]
@@ -477,8 +484,7 @@ def render_comparisons(table: SuiteTable, comparisons: list[Comparison]) -> list
 def render_seeds(table: SuiteTable) -> list[str]:
     """Each seed's success rate, so that the spread between seeds, which the pooled Wilson interval does not
     count, can be read off."""
-    seeds = sorted({c.seed for c in table.cells})
-    rates = {(c.submission, c.task, c.seed): c.successes / c.episodes for c in table.cells}
+    seeds, rates = _seed_rates(table)
     header = ["submission", *(f"`{t}`" for t in table.tasks)]
     lines = [f"### Per seed (seeds {', '.join(map(str, seeds))})", "", *_table_head(header)]
     for name in sorted(r.name for r in table.rows):
@@ -488,7 +494,7 @@ def render_seeds(table: SuiteTable) -> list[str]:
     return [*lines, ""]
 
 
-def render(tables: list[SuiteTable], results_label: str, comparisons: list[Comparison] = ()) -> str:
+def render(tables: list[SuiteTable], results_label: str, comparisons: Sequence[Comparison] = ()) -> str:
     """The whole leaderboard: per suite, the ``ifo`` table, the ``oracle`` table, the paired comparisons, the
     per-seed rates, the learning curves, the notes and the provenance."""
     lines = ["# ifobench leaderboard", "", f"Written by `ifobench leaderboard build` from `{results_label}`.", ""]
@@ -499,7 +505,7 @@ def render(tables: list[SuiteTable], results_label: str, comparisons: list[Compa
         ranking = ranked(table)
         for track in TRACKS:
             lines += render_track(table, ranking, track)
-        lines += render_comparisons(table, list(comparisons))
+        lines += render_comparisons(table, comparisons)
         lines += render_seeds(table) + render_curves(table) + render_notes(table)
         lines += render_provenance(table, results_label)
     return "\n".join(lines)
