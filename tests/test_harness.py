@@ -270,3 +270,27 @@ def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, ca
     path.write_text(json.dumps(record))
     changed = reproduce(path)
     assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
+
+
+def test_leaderboard_reevaluate_rewrites_the_evaluation_and_refuses_a_changed_policy(tmp_path, cache, capsys):
+    from ifobench.harness.reproduce import reproduce
+
+    sub = load_submission(REPO / "baselines" / "random")
+    run_cell(sub, load_suite("smoke"), "reach-v3", 4, results_dir=tmp_path, cache=cache)
+    path = tmp_path / "smoke/random/reach-v3/seed-4.json"
+    record = json.loads(path.read_text())
+    true_return = record["evaluation"]["episodes"][0]["episode_return"]
+    record["evaluation"]["episodes"][0]["episode_return"] += 1.0
+    path.write_text(json.dumps(record))
+    assert main(["leaderboard", "reevaluate", str(path)]) == 0
+    assert "(1 of 10 episodes changed)" in capsys.readouterr().out
+    again = json.loads(path.read_text())
+    assert again["evaluation"]["episodes"][0]["episode_return"] == true_return
+    assert again["evaluation"]["provenance"]["git_commit"] == run_provenance()["git_commit"]
+    assert reproduce(path).reproduced
+    policy_file = next(path.with_suffix(".policy").iterdir())
+    policy_file.write_bytes(policy_file.read_bytes() + b" ")
+    before = path.read_bytes()
+    assert main(["leaderboard", "reevaluate", str(path)]) == 2
+    assert f"{policy_file}: missing or not the policy this result recorded" in capsys.readouterr().err
+    assert path.read_bytes() == before

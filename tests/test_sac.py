@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -60,6 +63,39 @@ def test_policy_shapes_and_determinism():
     assert a.shape == (7, 2) and a.dtype == np.float32
     assert np.all(np.abs(a) <= 1.0)
     np.testing.assert_array_equal(a, policy.act(obs))
+
+
+ACTIONS_UNDER_KERNELS = """
+import hashlib, sys, numpy as np, torch
+from ifobench.policies import MLPPolicy
+from ifobench.rl.networks import Actor
+torch.set_num_threads(int(sys.argv[1]))
+rng = np.random.default_rng(0)  # torch's own random kernels differ between CPU capabilities, numpy's do not
+actor, bc = Actor(39, 4, (256, 256)), MLPPolicy(39, 4, [256, 256])
+with torch.no_grad():
+    for p in [*actor.parameters(), *bc.parameters()]:
+        p.copy_(torch.as_tensor(rng.uniform(-1, 1, p.shape) / np.sqrt(p.shape[-1])))
+obs = rng.normal(0.0, 3.0, (500, 39))
+with torch.inference_mode():
+    x = torch.as_tensor(obs, dtype=torch.float32)
+    for a in (torch.tanh(actor(x)[0]), actor.mode(x), torch.as_tensor(bc.act(obs))):
+        print(hashlib.sha256(a.numpy().tobytes()).hexdigest())
+"""
+
+
+def test_evaluation_actions_do_not_depend_on_the_cpus_gemm_kernel():
+    """MKL's AVX2, AVX and 'compatible' kernels (a stand-in for other CPUs: an AVX-512 Xeon and an AVX2 EPYC
+    disagreed the same way) change float32 actions in their last bits; the float64-and-round evaluation actions
+    of the SAC actor and the BC policy must not change at all, with one thread or two."""
+    runs = {}
+    for threads, env in [(1, {}), (2, {}), (1, {"MKL_CBWR": "COMPATIBLE"}), (1, {"MKL_CBWR": "AVX"}),
+                         (1, {"MKL_CBWR": "COMPATIBLE", "ATEN_CPU_CAPABILITY": "default"})]:
+        out = subprocess.run([sys.executable, "-c", ACTIONS_UNDER_KERNELS, str(threads)], env={**os.environ, **env},
+                             capture_output=True, text=True, check=True).stdout.split()
+        runs[(threads, *env.values())] = out
+    float32, sac, bc = (set(hashes) for hashes in zip(*runs.values()))
+    assert len(float32) > 1, "these settings no longer change the float32 GEMM, so the test shows nothing"
+    assert len(sac) == 1 and len(bc) == 1
 
 
 def test_budget_is_never_exceeded():

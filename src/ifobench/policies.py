@@ -10,7 +10,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from ifobench.rl.networks import mlp
+from ifobench.rl.networks import in_float64, mlp
 
 
 class MLPPolicy(nn.Module):
@@ -30,9 +30,10 @@ class MLPPolicy(nn.Module):
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net((obs - self.obs_mean) / self.obs_std))
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return self(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        """Actions computed in float64 and rounded to float32, the same on every CPU (``in_float64``)."""
+        return in_float64(self, torch.as_tensor(obs)).float().numpy()
 
     def reset(self) -> None:
         """Stateless: nothing to reset between episodes."""

@@ -1,4 +1,4 @@
-"""``ifobench leaderboard``: build the tables, re-run a cell to check it."""
+"""``ifobench leaderboard``: build the tables, re-run a cell to check it, re-evaluate saved policies."""
 
 from __future__ import annotations
 
@@ -22,6 +22,10 @@ def register(groups: argparse._SubParsersAction) -> None:
     verify.add_argument("--tolerance", type=float, default=0.1, help="allowed |success-rate difference| when retraining")
     verify.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
     verify.set_defaults(func=_verify)
+    reevaluate = commands.add_parser("reevaluate", help="evaluate result cells' saved policies again with this harness and record it")
+    reevaluate.add_argument("results", nargs="+", help="result JSONs under leaderboard/results")
+    reevaluate.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    reevaluate.set_defaults(func=_reevaluate)
 
 
 def _build(args: argparse.Namespace) -> int:
@@ -44,3 +48,13 @@ def _verify(args: argparse.Namespace) -> int:
     report = reproduce(args.result, retrain=args.retrain, tolerance=args.tolerance, workers=args.workers)
     print(report.summary)
     return 0 if report.reproduced else 1
+
+
+def _reevaluate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ifobench.harness.reproduce import reevaluate
+
+    for result in tqdm(args.results, desc="re-evaluate", unit="cell", disable=len(args.results) == 1):
+        tqdm.write(reevaluate(result, workers=args.workers))
+    return 0

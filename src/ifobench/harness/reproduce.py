@@ -3,19 +3,26 @@
 Re-evaluating the saved policy must reproduce every episode exactly. Retraining (``--retrain``) runs the cell
 again from scratch into a temporary directory and must land within ``tolerance`` of the recorded success rate
 (training on CPU is deterministic for most methods, but not promised across machines or thread counts).
+
+``leaderboard reevaluate`` replaces a result's evaluation by a new one of the same saved policy (its files checked
+against their recorded sha256) on the same goals, recording the code and machine that made it: for when the
+harness's evaluation changes but the trained policies do not.
 """
 
 from __future__ import annotations
 
 import json
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ifobench.data.atomic import write_json_atomic
+from ifobench.data.provenance import sha256_file
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
 from ifobench.harness.errors import ProtocolError
-from ifobench.harness.results import REPO_ROOT, SCHEMA
-from ifobench.harness.submission import load_submission
+from ifobench.harness.results import REPO_ROOT, SCHEMA, run_provenance
+from ifobench.harness.submission import Submission, load_submission
 from ifobench.harness.suite import Suite, cell_config, load_suite
 
 
@@ -42,21 +49,31 @@ def _suite_of(record: dict, path: Path) -> Suite:
     return suite
 
 
+def _cell(record: dict, submission: Submission) -> str:
+    return f"{submission.name} / {record['task']} / seed {record['seed']}"
+
+
+def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, workers: int) -> dict:
+    """The summary of a new evaluation of the cell's saved policy on its recorded goals."""
+    recorded = record["evaluation"]
+    module, _, qualname = record["checkpoint"]["policy_class"].partition(":")
+    ref = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(submission.folder))
+    goals = [e["goal"] for e in recorded["episodes"]]
+    return summarise(evaluate(ref, record["task"], recorded["goal_seed"], goals, workers, f"submission '{submission.name}'"))
+
+
 def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1, workers: int = 1) -> Reproduction:
     path = Path(result)
     record = _load_record(path)
     suite = _suite_of(record, path)
     submission = load_submission(REPO_ROOT / "baselines" / record["submission"]["folder"])
     recorded = record["evaluation"]
-    goals = [e["goal"] for e in recorded["episodes"]]
-    cell = f"{submission.name} / {record['task']} / seed {record['seed']}"
+    cell = _cell(record, submission)
     if not retrain:
-        module, _, qualname = record["checkpoint"]["policy_class"].partition(":")
-        ref = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(submission.folder))
-        again = summarise(evaluate(ref, record["task"], recorded["goal_seed"], goals, workers, f"submission '{submission.name}'"))
+        again = _evaluate_saved_policy(record, path, submission, workers)
         same = again["episodes"] == recorded["episodes"]
         verdict = "reproduces exactly" if same else "DOES NOT reproduce"
-        return Reproduction(same, f"{cell}: re-evaluated saved policy on {len(goals)} goals: success "
+        return Reproduction(same, f"{cell}: re-evaluated saved policy on {len(again['episodes'])} goals: success "
                                   f"{again['success_rate']:.3f} vs recorded {recorded['success_rate']:.3f}; {verdict}")
     from ifobench.harness.runner import run_cell
 
@@ -70,3 +87,25 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
     verdict = "reproduces exactly" if exact else ("reproduces within tolerance" if ok else "DOES NOT reproduce")
     return Reproduction(ok, f"{cell}: retrained: success {again['success_rate']:.3f} vs recorded "
                             f"{recorded['success_rate']:.3f} (|diff| {diff:.3f}, tolerance {tolerance}); {verdict}")
+
+
+def reevaluate(result: str | Path, workers: int = 1) -> str:
+    """Evaluate the cell's saved policy again and write that evaluation, with its provenance, into the result."""
+    path = Path(result)
+    record = _load_record(path)
+    _suite_of(record, path)
+    for name, digest in record["checkpoint"]["files"].items():
+        file = path.with_suffix(".policy") / name
+        if not file.is_file() or sha256_file(file) != digest:
+            raise ProtocolError(f"{file}: missing or not the policy this result recorded (sha256 differs)")
+    submission = load_submission(REPO_ROOT / "baselines" / record["submission"]["folder"])
+    recorded = record["evaluation"]
+    start = time.perf_counter()
+    again = _evaluate_saved_policy(record, path, submission, workers)
+    record["wall_time_s"]["eval"] = round(time.perf_counter() - start, 2)
+    record["evaluation"] = {"goal_seed": recorded["goal_seed"], "horizon": recorded["horizon"], **again,
+                            "provenance": run_provenance()}
+    write_json_atomic(path, record)
+    changed = sum(a != b for a, b in zip(again["episodes"], recorded["episodes"]))
+    return (f"{_cell(record, submission)}: success {recorded['success_rate']:.3f} -> {again['success_rate']:.3f} "
+            f"({changed} of {len(again['episodes'])} episodes changed)")

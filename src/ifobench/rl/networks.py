@@ -6,12 +6,26 @@ import math
 
 import torch
 from torch import nn
+from torch.func import functional_call
 from torch.nn import functional as F
 
 LOG_STD_MIN = -20.0
 LOG_STD_MAX = 2.0
 _LOG_2PI = math.log(2.0 * math.pi)
 _LOG_2 = math.log(2.0)
+
+
+def in_float64(module: nn.Module, *inputs: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, ...]:
+    """``module(*inputs)`` computed on float64 copies of the inputs, parameters and buffers.
+
+    Evaluation actions are computed this way and rounded to float32, so that they do not depend on the CPU: a
+    float32 GEMM sums in the order of the kernel the BLAS picks for the CPU (AVX-512, AVX2, ...), which changes the
+    last bits of an action, and a contact-rich episode then ends elsewhere. In float64 the kernels still disagree,
+    but by far less than float32's rounding step, so the rounded actions agree unless a value falls within about
+    1e-16 of a float32 rounding boundary (tested under several MKL kernels in ``tests/test_sac.py``).
+    """
+    state = {name: t.double() for name, t in (*module.named_parameters(), *module.named_buffers())}
+    return functional_call(module, state, tuple(x.double() for x in inputs))
 
 
 def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
@@ -56,8 +70,9 @@ class Actor(nn.Module):
         return log_prob - (2.0 * (_LOG_2 - u - F.softplus(-2.0 * u))).sum(-1)
 
     def mode(self, x: torch.Tensor) -> torch.Tensor:
-        """The deterministic action ``tanh(mu)`` used for evaluation."""
-        return torch.tanh(self(x)[0])
+        """The deterministic action ``tanh(mu)`` used for evaluation, computed in float64 and rounded to float32
+        so that it is the same on every CPU (``in_float64``)."""
+        return torch.tanh(in_float64(self, x)[0]).float()
 
 
 class EnsembleLinear(nn.Module):
