@@ -54,7 +54,10 @@ def _record(submission: str, track: str, task: str, seed: int, successes: int) -
                        "description": "test", "hyperparameters": {}, "folder": submission},
         "task": task,
         "seed": seed,
-        "evaluation": {"goal_seed": 2027, "horizon": 500, **summary, "episodes": episodes},
+        "evaluation": {"goal_seed": 2027, "horizon": 500, **summary, "episodes": episodes,
+                       # seed 1 as `leaderboard reevaluate` leaves it; seed 0 as results made before it existed
+                       **({"provenance": {"git_commit": "e7a1" * 10, "machine": "x86_64 Other CPU, 2 CPUs"}}
+                          if seed == 1 else {})},
         "curve": [] if track == "reference" else [
             {"env_steps": 500, **summary, "success_rate": min(1.0, 2 * summary["success_rate"])},  # then it forgets
             {"env_steps": 1000, **summary},
@@ -160,6 +163,7 @@ def test_notes_and_provenance(readme):
     assert "Wilson score interval" in readme and "stratified bootstrap" in readme
     assert "- `bc` (oracle): bc et al. 2020" in readme
     assert "`c0ffeec0ffee` (14 cells)" in readme and "`10c410c410c4` (14 cells)" in readme
+    assert "final evaluation at git commits `c0ffeec0ffee` (7 cells), `e7a1e7a1e7a1` (7 cells)" in readme
     assert "machines `x86_64 Test CPU, 2 CPUs` (14 cells)" in readme
     assert "ifobench leaderboard verify" in readme and "/tiny/bc/reach-v3/seed-0.json`" in readme
 

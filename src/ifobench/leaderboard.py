@@ -62,6 +62,8 @@ class Cell:
     """the submission's hyperparameters as canonical JSON: one submission's cells must share them"""
     curve: tuple[tuple[int, float], ...] = ()
     """(env steps, success rate on the checkpoint goals) at each learning-curve point"""
+    eval_commit: str | None = None
+    """the git commit of the final evaluation: the training commit unless ``leaderboard reevaluate`` redid it"""
 
     @property
     def relative(self) -> Path:
@@ -191,6 +193,7 @@ def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> C
         machine=get("provenance.machine"),
         hyperparameters=json.dumps(get("submission.hyperparameters"), sort_keys=True),
         curve=tuple((int(_field(p, "env_steps", path)), float(_field(p, "success_rate", path))) for p in get("curve")),
+        eval_commit=get("evaluation.provenance.git_commit") if "provenance" in get("evaluation") else get("provenance.git_commit"),
     )
     if cell.track not in (*TRACKS, REFERENCE):
         raise ValueError(f"{path}: field 'submission.track' is {cell.track!r}, not one of {[*TRACKS, REFERENCE]}")
@@ -401,10 +404,12 @@ def render_provenance(table: SuiteTable, results_label: str) -> list[str]:
     commits = _counts([(c.git_commit or "unknown")[:12] + (" dirty" if c.git_dirty else "") for c in table.cells])
     locks = _counts([(c.lock_sha256 or "unknown")[:12] for c in table.cells])
     machines = _counts([c.machine for c in table.cells])
+    evaluated = _counts([(c.eval_commit or "unknown")[:12] for c in table.cells])
     verify = f"ifobench leaderboard verify {results_label}"
     return [
         f"Provenance: suite version(s) {', '.join(map(str, versions))} (a cell is kept across versions only while "
-        f"its demos, budget and evaluation are unchanged); git commits {commits}; "
+        f"its demos, budget and evaluation are unchanged); trained at git commits {commits}; "
+        f"final evaluation at git commits {evaluated}; "
         f"lock sha256 {locks}; machines {machines} (wall-clock compares only on one machine). "
         f"Every cell can be re-run with `{verify}/<suite>/<submission>/<task>/seed-<n>.json`, "
         f"for example `{verify}/{table.cells[0].relative.as_posix()}`.",
