@@ -272,7 +272,7 @@ def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, ca
     assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
 
 
-def test_leaderboard_reevaluate_rewrites_the_evaluation_and_refuses_a_changed_policy(tmp_path, cache, capsys):
+def test_reevaluate_rewrites_the_evaluation_and_reevaluate_and_verify_refuse_a_changed_policy(tmp_path, cache, capsys):
     from ifobench.harness.reproduce import reproduce
 
     sub = load_submission(REPO / "baselines" / "random")
@@ -291,6 +291,7 @@ def test_leaderboard_reevaluate_rewrites_the_evaluation_and_refuses_a_changed_po
     policy_file = next(path.with_suffix(".policy").iterdir())
     policy_file.write_bytes(policy_file.read_bytes() + b" ")
     before = path.read_bytes()
-    assert main(["leaderboard", "reevaluate", str(path)]) == 2
-    assert f"{policy_file}: missing or not the policy this result recorded" in capsys.readouterr().err
+    for command in ("reevaluate", "verify"):
+        assert main(["leaderboard", command, str(path)]) == 2
+        assert f"{policy_file}: missing or not the policy this result recorded" in capsys.readouterr().err
     assert path.read_bytes() == before

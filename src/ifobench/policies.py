@@ -32,7 +32,7 @@ class MLPPolicy(nn.Module):
 
     @torch.inference_mode()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Actions computed in float64 and rounded to float32, the same on every CPU (``in_float64``)."""
+        """Actions computed in float64 and rounded to float32, independent of the CPU's GEMM kernel (``in_float64``)."""
         return in_float64(self, torch.as_tensor(obs)).float().numpy()
 
     def reset(self) -> None:

@@ -1,12 +1,13 @@
 """``leaderboard verify``: re-run one result cell from its recorded config and seed.
 
-Re-evaluating the saved policy must reproduce every episode exactly. Retraining (``--retrain``) runs the cell
-again from scratch into a temporary directory and must land within ``tolerance`` of the recorded success rate
-(training on CPU is deterministic for most methods, but not promised across machines or thread counts).
+Re-evaluating the saved policy (its files checked against their recorded sha256) must reproduce every episode
+exactly. Retraining (``--retrain``) runs the cell again from scratch into a temporary directory and must land
+within ``tolerance`` of the recorded success rate (training on CPU is deterministic for most methods, but not
+promised across machines or thread counts).
 
-``leaderboard reevaluate`` replaces a result's evaluation by a new one of the same saved policy (its files checked
-against their recorded sha256) on the same goals, recording the code and machine that made it: for when the
-harness's evaluation changes but the trained policies do not.
+``leaderboard reevaluate`` replaces a result's evaluation by a new one of the same saved policy on the same goals,
+recording the code and machine that made it: for when the harness's evaluation changes but the trained policies
+do not.
 """
 
 from __future__ import annotations
@@ -54,7 +55,12 @@ def _cell(record: dict, submission: Submission) -> str:
 
 
 def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, workers: int) -> dict:
-    """The summary of a new evaluation of the cell's saved policy on its recorded goals."""
+    """The summary of a new evaluation of the cell's saved policy (its files checked against their recorded
+    sha256) on its recorded goals."""
+    for name, digest in record["checkpoint"]["files"].items():
+        file = path.with_suffix(".policy") / name
+        if not file.is_file() or sha256_file(file) != digest:
+            raise ProtocolError(f"{file}: missing or not the policy this result recorded (sha256 differs)")
     recorded = record["evaluation"]
     module, _, qualname = record["checkpoint"]["policy_class"].partition(":")
     ref = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(submission.folder))
@@ -94,10 +100,6 @@ def reevaluate(result: str | Path, workers: int = 1) -> str:
     path = Path(result)
     record = _load_record(path)
     _suite_of(record, path)
-    for name, digest in record["checkpoint"]["files"].items():
-        file = path.with_suffix(".policy") / name
-        if not file.is_file() or sha256_file(file) != digest:
-            raise ProtocolError(f"{file}: missing or not the policy this result recorded (sha256 differs)")
     submission = load_submission(REPO_ROOT / "baselines" / record["submission"]["folder"])
     recorded = record["evaluation"]
     start = time.perf_counter()

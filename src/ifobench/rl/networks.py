@@ -71,7 +71,7 @@ class Actor(nn.Module):
 
     def mode(self, x: torch.Tensor) -> torch.Tensor:
         """The deterministic action ``tanh(mu)`` used for evaluation, computed in float64 and rounded to float32
-        so that it is the same on every CPU (``in_float64``)."""
+        so that it does not depend on the CPU's GEMM kernel (``in_float64``)."""
         return torch.tanh(in_float64(self, x)[0]).float()
 
 
