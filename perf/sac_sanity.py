@@ -20,8 +20,11 @@ so the two learning curves can be put side by side. SB3 has no observation norma
 from __future__ import annotations
 
 import argparse
+import json
+import shutil
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -30,6 +33,7 @@ import torch
 
 from ifobench.envs import EVAL_GOAL_SEED, HORIZON, N_GOALS, MetaWorldTask
 from ifobench.rl import EnvReward, SACConfig, SACPolicy, train_sac
+from ifobench.rl.checkpoint import CheckpointDir
 from ifobench.rl.goals import RandomGoalTask
 
 
@@ -101,36 +105,55 @@ def success_rate(policy: SACPolicy | SB3Policy, env: MetaWorldTask) -> float:
     return successes / N_GOALS
 
 
+def keep_snapshot(directory: Path) -> None:
+    """Copy a save about to be swapped in to ``<checkpoint>-snapshots/step-N``."""
+    step = json.loads((directory / "sac" / "meta.json").read_text())["step"]
+    snapshots = directory.with_name(directory.name.removesuffix(".tmp") + "-snapshots")
+    shutil.copytree(directory, snapshots / f"step-{step}", dirs_exist_ok=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="reach-v3")
     parser.add_argument("--steps", type=int, default=100_000, help="env steps of training")
     parser.add_argument("--eval-every", type=int, default=10_000, help="env steps between evaluations")
+    parser.add_argument("--log-every", type=int, default=None,
+                        help="env steps between printed training metrics (default: --eval-every); evaluates only "
+                             "at multiples of --eval-every")
     parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--reward-scale", type=float, default=0.1,
                         help="factor on Meta-World's reward (0.1: [0, 10] per step becomes [0, 1], the range of the "
                              "imitation rewards; measured 90%% at 60k steps against 76%% with 1.0)")
     parser.add_argument("--checkpoint", help="directory for resumable state (resumes from it when present)")
+    parser.add_argument("--checkpoint-every", type=int, default=10_000, help="env steps between saves")
+    parser.add_argument("--keep-snapshots", action="store_true",
+                        help="also copy every save to CHECKPOINT-snapshots/step-N (for perf/sac_divergence.py)")
     parser.add_argument("--impl", choices=("ifobench", "sb3"), default="ifobench", help="whose SAC to train")
     parser.add_argument("--no-normalize", action="store_true", help="no observation normalisation (as SB3)")
     args = parser.parse_args()
     eval_env = MetaWorldTask(args.task, goal_seed=EVAL_GOAL_SEED)
     start = time.perf_counter()
 
-    def log(step: int, metrics: dict[str, float], policy: SACPolicy | SB3Policy) -> None:
-        rate = success_rate(policy, eval_env)
-        losses = " ".join(f"{k}={v:.3g}" for k, v in metrics.items())
-        print(f"step {step:7d}  success {rate:5.0%}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
+    log_every = args.log_every or args.eval_every
+    if args.eval_every % log_every:
+        parser.error("--eval-every must be a multiple of --log-every")
 
-    config = SACConfig(num_threads=args.threads, log_every=args.eval_every, normalize_obs=not args.no_normalize)
+    def log(step: int, metrics: dict[str, float], policy: SACPolicy | SB3Policy) -> None:
+        rate = f"{success_rate(policy, eval_env):5.0%}" if step % args.eval_every == 0 else "    -"
+        losses = " ".join(f"{k}={v:.3g}" for k, v in metrics.items())
+        print(f"step {step:7d}  success {rate}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
+
+    config = SACConfig(num_threads=args.threads, log_every=log_every, normalize_obs=not args.no_normalize,
+                       checkpoint_every=args.checkpoint_every)
     env = RandomGoalTask(args.task, goal_seed=0, seed=args.seed)
     if args.impl == "sb3":
         if args.checkpoint or not args.no_normalize:
             parser.error("--impl sb3 needs --no-normalize and takes no --checkpoint")
         train_sb3(ScaledReward(env, args.reward_scale), args.steps, args.seed, config, log)
     else:
-        train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=args.checkpoint)
+        checkpoint = args.checkpoint and CheckpointDir(args.checkpoint, extra=keep_snapshot if args.keep_snapshots else None)
+        train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=checkpoint)
 
 
 if __name__ == "__main__":

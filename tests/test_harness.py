@@ -295,3 +295,54 @@ def test_reevaluate_rewrites_the_evaluation_and_reevaluate_and_verify_refuse_a_c
         assert main(["leaderboard", command, str(path)]) == 2
         assert f"{policy_file}: missing or not the policy this result recorded" in capsys.readouterr().err
     assert path.read_bytes() == before
+
+
+def _privileged(folder: Path, track: str) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "methods.py").write_text(METHODS)
+    (folder / "submission.toml").write_text(
+        f'name = "{folder.name}"\ntrack = "{track}"\nprivileges = ["dense_reward"]\nentry_point = "methods:Walker"\n'
+        'paper = "test"\n\n[hyperparameters]\nsteps = 50\n'
+    )
+    return folder
+
+
+@pytest.mark.parametrize("track", ["ifo", "oracle"])
+def test_a_privileged_reward_is_refused_to_ifo_and_oracle_submissions(tmp_path, track):
+    with pytest.raises(ProtocolError, match="field 'privileges': only a reference submission may be privileged"):
+        load_submission(_privileged(tmp_path / "cheat", track))
+
+
+def test_only_the_dense_reward_privilege_reveals_the_reward(tmp_path, cache):
+    suite = load_suite(_suite(tmp_path))
+    ceiling = load_submission(_privileged(tmp_path / "ceiling", "reference"))
+    record = run_cell(ceiling, suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    assert record["train_metrics"][-1]["max_reward"] > 0 and not record["train_metrics"][-1]["any_info"]
+    assert record["submission"]["privileges"] == ["dense_reward"]
+    plain = load_submission(_submission(tmp_path / "plain", track="reference", steps=50))
+    record = run_cell(plain, suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    assert record["train_metrics"][-1]["max_reward"] == 0.0 and "privileges" not in record["submission"]
+
+
+def test_validation_goals_are_their_own_grid_and_never_enter_the_leaderboard(tmp_path, cache, capsys):
+    from ifobench.envs import MetaWorldTask
+    from ifobench.leaderboard import load_cells
+
+    suite_file = _suite(tmp_path)
+    suite_file.write_text(suite_file.read_text() + "\n[validation]\ngoal_seed = 1\n")
+    sub = _submission(tmp_path / "walker", steps=10)
+    validation = tmp_path / "validation"
+    run_grid(sub, str(suite_file), seeds=[0], tasks=["reach-v3"], results_dir=validation, cache=cache,
+             progress=False, goals="validation")
+    record = json.loads((validation / "tiny/walker/reach-v3/seed-0.json").read_text())
+    assert record["evaluation"]["goal_seed"] == 1 and record["config"]["evaluation"]["goal_seed"] == 1
+    def goals(seed: int) -> set[tuple[float, ...]]:
+        env = MetaWorldTask("reach-v3", seed)
+        return {tuple(env.reset(options={"goal": i})[0][36:39]) for i in range(50)}
+
+    assert not goals(1) & goals(2027) and not goals(1) & goals(0)
+    with pytest.raises(ValueError, match="a validation result never enters the leaderboard"):
+        load_cells(validation)
+    assert main(["bench", "run", str(sub), "--suite", str(suite_file), "--goals", "validation",
+                 "--results", str(REPO / "leaderboard" / "results")]) == 2
+    assert "validation results never go into the leaderboard's leaderboard/results" in capsys.readouterr().err

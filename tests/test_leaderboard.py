@@ -132,8 +132,9 @@ def test_aggregates_and_expert_normalisation(readme):
     # expert rates [1, 1, 0.8, 1]: a resample with push-v3 = [0.8, 0.8] (probability 1/4) has IQM 0.9, mean 0.9
     assert ifo["expert"][2:5] == ["1.00 [0.90, 1.00]", "0.95 [0.90, 1.00]", "1.00"]
     assert ifo["random"][2:5] == ["0.00 [0.00, 0.00]", "0.00 [0.00, 0.00]", "0.00"]
-    assert oracle["bc"][2:5] == ["incomplete"] * 3
-    assert ifo["gaifo"][5:7] == ["1,000", "12.5"] and ifo["expert"][5] == "0"
+    assert oracle["bc"][2:6] == ["incomplete"] * 4
+    assert ifo["gaifo"][5] == "–"  # no RL ceiling in this suite
+    assert ifo["gaifo"][6:8] == ["1,000", "12.5"] and ifo["expert"][6] == "0"
 
 
 def test_bootstrap_interval_is_rliables_and_reproducible(tmp_path):
@@ -293,3 +294,32 @@ def test_bad_comparisons_file_is_named(tmp_path):
         build(results, tmp_path / "README.md", comparisons=bad)
     assert str(error.value).startswith(str(bad))
     assert not (tmp_path / "README.md").exists()
+
+
+def test_the_rl_ceiling_is_privileged_and_divides_every_learned_row_and_diverged_cells_are_marked(tmp_path):
+    results = _write_results(tmp_path / "results")
+    for task, per_seed in {"reach-v3": [5, 5], "push-v3": [4, 4]}.items():
+        for seed, successes in enumerate(per_seed):
+            record = _record("sac-dense", "reference", task, seed, successes)
+            record["submission"]["privileges"] = ["dense_reward"]
+            path = results / "tiny" / "sac-dense" / task / f"seed-{seed}.json"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(record))
+    diverged = results / "tiny/gaifo/reach-v3/seed-1.json"
+    record = json.loads(diverged.read_text())
+    record["train_metrics"] = [{"env_steps": 5000, "actor_loss": -10.0, "alpha": 0.1, "entropy": -4.0,
+                                "critic_loss": 1e4, "reward": 0.5}]
+    diverged.write_text(json.dumps(record))
+    readme = build(results, tmp_path / "README.md").read_text()
+    ifo = _table(readme, "ifo")
+    # gaifo / sac-dense per task: reach 0.6 / 1.0, push 0.3 / 0.8; mean 0.4875
+    assert ifo["gaifo"][5] == "0.49" and ifo["sac-dense"][5] == "1.00"
+    assert "`sac-dense` *(reference)* *(privileged: dense_reward)*" in readme
+    ceiling = readme.split("### Against the RL ceiling (`sac-dense`)")[1].split("\n\n")[2].splitlines()
+    assert ceiling[2] == "| `bc` | 0.70 | – |" and ceiling[3] == f"| `gaifo` | 0.60 | {0.3 / 0.8:.2f} |"
+    assert ifo["gaifo"][-1] == "4/4, 1 diverged†, 1 on an older RL core‡"  # its provenance has no rl_core
+    assert "- `gaifo` `reach-v3` seed 1: TD error 100 is over 10x" in readme
+    record["submission"]["track"], record["submission"]["privileges"] = "ifo", ["dense_reward"]
+    diverged.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match="a privileged cell must be on the reference track, not 'ifo'"):
+        load_cells(results)

@@ -16,6 +16,8 @@ from _checks import wrong_permissions
 from ifobench.rl import Batch, EnvReward, ReplayBuffer, SACConfig, SACPolicy, train_sac
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
 from ifobench.rl.goals import RandomGoalTask
+from ifobench.rl.normalizer import CLIP, STD_FLOOR, RunningNorm
+from ifobench.rl.sac import SACAgent
 
 torch.set_num_threads(1)  # the 2 shared cores: one thread keeps these small tests fast under load
 
@@ -248,3 +250,29 @@ def test_replay_future_index_stays_in_episode():
 def test_metaworld_smoke_uses_env_reward_only_when_asked():
     policy = train_sac(RandomGoalTask("reach-v3", goal_seed=0, seed=0), EnvReward(), 60, seed=0, config=TINY)
     assert policy.act(np.zeros((2, 39))).shape == (2, 4)
+
+
+def _puck_height_norm(std_floor: float) -> RunningNorm:
+    """A normaliser that saw a hand coordinate moving and a puck height that barely did (push-v3 under random
+    actions: std about 5e-6), as the SAC core's does during warm-up."""
+    norm = RunningNorm(2, std_floor=std_floor)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        norm.update(np.array([rng.normal(0.0, 0.1), 0.02 + rng.normal(0.0, 5e-6)]))
+    norm.freeze()
+    return norm
+
+
+def test_a_dimension_that_barely_moved_is_not_blown_up_to_the_clip_bound():
+    """Issue 26: lifting the puck by 2 mm put its normalised height at the clip bound (20 stds of 1e-4), where the
+    critic had never been fitted; with the std floor it is 0.2."""
+    lifted = torch.tensor([[0.0, 0.022]])
+    assert float(_puck_height_norm(STD_FLOOR).normalize(lifted)[0, 1]) == pytest.approx(0.2, rel=1e-3)
+    assert float(_puck_height_norm(0.0).normalize(lifted)[0, 1]) == CLIP  # the old core's normaliser
+    assert SACAgent(39, 4, SACConfig(), seed=0).norm.std_floor == STD_FLOOR
+
+
+def test_a_zero_std_floor_is_the_old_normaliser_bit_for_bit():
+    norm = _puck_height_norm(0.0)
+    expected = torch.as_tensor(np.sqrt(norm.m2 / norm.count + norm.eps), dtype=torch.float32)
+    assert torch.equal(norm.frozen_std, expected)

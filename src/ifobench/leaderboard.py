@@ -24,6 +24,8 @@ import numpy as np
 
 from ifobench.data.atomic import write_text_atomic
 from ifobench.data.tomlfile import read_toml
+from ifobench.envs import EVAL_GOAL_SEED
+from ifobench.harness.health import RL_CORE_VERSION, cell_divergence, old_core
 from ifobench.harness.results import SCHEMA, made_with
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -32,6 +34,10 @@ COMPARISONS = REPO_ROOT / "benchmark" / "comparisons.toml"
 TRACKS = {"ifo": "observations only, no actions", "oracle": "observations and the expert's actions"}
 REFERENCE = "reference"
 EXPERT = "expert"
+CEILING = "sac-dense"
+"""the RL ceiling: the shared SAC on Meta-World's dense reward (a privileged reference submission)"""
+DIVERGED_MARK = "†"
+OLD_CORE_MARK = "‡"
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
 Z_95 = 1.959963984540054
@@ -64,6 +70,12 @@ class Cell:
     """(env steps, success rate on the checkpoint goals) at each learning-curve point"""
     eval_commit: str | None = None
     """the git commit of the final evaluation: the training commit unless ``leaderboard reevaluate`` redid it"""
+    privileges: tuple[str, ...] = ()
+    """what a reference submission was given beyond the protocol (``dense_reward``)"""
+    diverged: str | None = None
+    """why the cell's SAC critic counts as diverged (``ifobench.harness.health``), or None"""
+    old_core: int | None = None
+    """the older RL core version a SAC cell was trained on, or None"""
 
     @property
     def relative(self) -> Path:
@@ -95,6 +107,11 @@ class Row:
     cells: int
     env_steps: float
     wall_time_s: float
+    privileges: tuple[str, ...] = ()
+    diverged: int = 0
+    """cells whose critic diverged"""
+    old_core: int = 0
+    """SAC cells trained on an older RL core"""
 
     def complete(self, tasks: tuple[str, ...], n_seeds: int) -> bool:
         return all(t in self.tasks and len(self.tasks[t].seed_rates) == n_seeds for t in tasks)
@@ -168,6 +185,9 @@ def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> C
     get = partial(_field, record, path=path)
     if get("schema") != SCHEMA:
         raise ValueError(f"{path}: field 'schema' is {get('schema')!r}, expected {SCHEMA!r}")
+    if get("evaluation.goal_seed") != EVAL_GOAL_SEED:
+        raise ValueError(f"{path}: field 'evaluation.goal_seed' is {get('evaluation.goal_seed')}, not the evaluation "
+                         f"seed {EVAL_GOAL_SEED}: a validation result never enters the leaderboard")
     episodes = get("evaluation.episodes")
     if not isinstance(episodes, list) or not episodes:
         raise ValueError(f"{path}: field 'evaluation.episodes' is empty")
@@ -194,9 +214,15 @@ def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> C
         hyperparameters=json.dumps(get("submission.hyperparameters"), sort_keys=True),
         curve=tuple((int(_field(p, "env_steps", path)), float(_field(p, "success_rate", path))) for p in get("curve")),
         eval_commit=get("evaluation.provenance.git_commit") if "provenance" in get("evaluation") else get("provenance.git_commit"),
+        privileges=tuple(record["submission"].get("privileges", ())),
+        diverged=cell_divergence(record),
+        old_core=old_core(record),
     )
     if cell.track not in (*TRACKS, REFERENCE):
         raise ValueError(f"{path}: field 'submission.track' is {cell.track!r}, not one of {[*TRACKS, REFERENCE]}")
+    if cell.privileges and cell.track != REFERENCE:
+        raise ValueError(f"{path}: field 'submission.privileges': a privileged cell must be on the reference track, "
+                         f"not '{cell.track}'")
     if path.relative_to(results_dir) != cell.relative:
         raise ValueError(f"{path}: the record says it belongs at {cell.relative}")
     return cell
@@ -233,6 +259,9 @@ def make_row(cells: list[Cell]) -> Row:
         cells=len(cells),
         env_steps=float(np.mean([c.env_steps for c in cells])),
         wall_time_s=float(np.mean([c.wall_time_s for c in cells])),
+        privileges=first.privileges,
+        diverged=sum(c.diverged is not None for c in cells),
+        old_core=sum(c.old_core is not None for c in cells),
     )
 
 
@@ -310,11 +339,12 @@ def compare(first: Row, second: Row, tasks: tuple[str, ...]) -> tuple[np.ndarray
     return _bootstrap([_seed_matrix(first, tasks), _seed_matrix(second, tasks)], _difference_and_improvement)
 
 
-def expert_normalised(row: Row, expert: Row | None, tasks: tuple[str, ...]) -> float | None:
-    """Mean over tasks of success / the expert's success; None where the expert has no result or 0 on a task."""
-    if expert is None or any(t not in expert.tasks or expert.tasks[t].rate == 0 for t in tasks):
+def normalised(row: Row, reference: Row | None, tasks: tuple[str, ...]) -> float | None:
+    """Mean over tasks of success / the reference's success (the expert's, the RL ceiling's); None where the
+    reference has no result or 0 on a task."""
+    if reference is None or any(t not in reference.tasks or reference.tasks[t].rate == 0 for t in tasks):
         return None
-    return float(np.mean([row.tasks[t].rate / expert.tasks[t].rate for t in tasks]))
+    return float(np.mean([row.tasks[t].rate / reference.tasks[t].rate for t in tasks]))
 
 
 def _interval(point: float, lo: float, hi: float) -> str:
@@ -338,23 +368,25 @@ def _table_head(header: list[str]) -> list[str]:
 
 def ranked(table: SuiteTable) -> list[tuple[Row, list[str]]]:
     """Every row with its rendered aggregate columns, best IQM first; incomplete rows last, by name."""
-    expert = next((r for r in table.rows if r.name == EXPERT), None)
+    references = [next((r for r in table.rows if r.name == name), None) for name in (EXPERT, CEILING)]
     ranked = []
     for row in table.rows:
         if row.complete(table.tasks, table.n_seeds):
             points, intervals = aggregate(row, table.tasks)
-            normalised = expert_normalised(row, expert, table.tasks)
             columns = [_interval(points[i], *intervals[:, i]) for i in range(2)]
-            columns.append(MISSING if normalised is None else f"{normalised:.2f}")
+            for reference in references:
+                ratio = normalised(row, reference, table.tasks)
+                columns.append(MISSING if ratio is None else f"{ratio:.2f}")
             ranked.append(((0, -points[0], row.name), row, columns))
         else:
-            ranked.append(((1, 0.0, row.name), row, ["incomplete"] * 3))
+            ranked.append(((1, 0.0, row.name), row, ["incomplete"] * 4))
     return [(row, columns) for _, row, columns in sorted(ranked, key=lambda r: r[0])]
 
 
 def render_track(table: SuiteTable, ranking: list[tuple[Row, list[str]]], track: str) -> list[str]:
     """The markdown table of one track: its own submissions and the reference rows, in ``ranking``'s order."""
-    header = ["submission", *(f"`{t}`" for t in table.tasks), "IQM", "mean", "÷ expert", "env steps", "wall-clock s"]
+    header = ["submission", *(f"`{t}`" for t in table.tasks), "IQM", "mean", "÷ expert", f"÷ {CEILING}", "env steps",
+              "wall-clock s"]
     header.append("cells")
     lines = [f"### Track `{track}`: {TRACKS[track]}", ""]
     if not any(r.track == track for r in table.rows):
@@ -364,8 +396,12 @@ def render_track(table: SuiteTable, ranking: list[tuple[Row, list[str]]], track:
         if row.track not in (track, REFERENCE):
             continue
         name = f"`{row.name}`" + (" *(reference)*" if row.track == REFERENCE else "")
+        if row.privileges:
+            name += f" *(privileged: {', '.join(row.privileges)})*"
         tasks = [_task_cell(row.tasks.get(t)) for t in table.tasks]
-        usage = [f"{row.env_steps:,.0f}", f"{row.wall_time_s:,.1f}", f"{row.cells}/{table.expected}"]
+        cells = f"{row.cells}/{table.expected}" + (f", {row.diverged} diverged{DIVERGED_MARK}" if row.diverged else "")
+        cells += f", {row.old_core} on an older RL core{OLD_CORE_MARK}" if row.old_core else ""
+        usage = [f"{row.env_steps:,.0f}", f"{row.wall_time_s:,.1f}", cells]
         lines.append(_table_row([name, *tasks, *aggregates, *usage]))
     return [*lines, ""]
 
@@ -381,7 +417,12 @@ def render_notes(table: SuiteTable) -> list[str]:
         f"{BOOTSTRAP_SEED}); only for submissions with all {table.expected} cells ({len(table.tasks)} tasks x "
         f"{table.n_seeds} seeds), otherwise *incomplete*.",
         f"- **÷ expert**: per-task success divided by `{EXPERT}`'s, mean over tasks ({MISSING} where `{EXPERT}` has "
-        f"no result or 0 on a task).",
+        f"no result or 0 on a task); **÷ {CEILING}** the same against the RL ceiling, SAC on Meta-World's dense "
+        f"reward (a privileged reference: no imitation submission can be given the reward).",
+        f"- **cells**: cells present out of those expected; *diverged*{DIVERGED_MARK}: cells whose SAC critic left "
+        f"the range the reward allows (see **Diverged cells**); *on an older RL core*{OLD_CORE_MARK}: SAC cells "
+        f"trained before the core's current numerics (version {RL_CORE_VERSION}: the observation std floor of issue "
+        "26, which changes every SAC cell's training); they stand until re-run (`ifobench bench run` re-runs them).",
         "- **env steps**: training environment steps per cell (evaluation steps do not count); **wall-clock s**: "
         "train + evaluation seconds per cell; both are means over the cells present.",
         "- **Learning curves**: success on the suite's checkpoint goals (a spread subset of the 50 held-out goals) "
@@ -490,12 +531,49 @@ def render_seeds(table: SuiteTable) -> list[str]:
     """Each seed's success rate, so that the spread between seeds, which the pooled Wilson interval does not
     count, can be read off."""
     seeds, rates = _seed_rates(table)
+    diverged = {(c.submission, c.task, c.seed) for c in table.cells if c.diverged}
     header = ["submission", *(f"`{t}`" for t in table.tasks)]
     lines = [f"### Per seed (seeds {', '.join(map(str, seeds))})", "", *_table_head(header)]
     for name in sorted(r.name for r in table.rows):
-        per_task = [" / ".join(f"{rates[name, t, s]:.2f}" if (name, t, s) in rates else MISSING for s in seeds)
+        per_task = [" / ".join(f"{rates[name, t, s]:.2f}" + (DIVERGED_MARK if (name, t, s) in diverged else "")
+                               if (name, t, s) in rates else MISSING for s in seeds)
                     for t in table.tasks]
         lines.append(_table_row([f"`{name}`", *per_task]))
+    return [*lines, ""]
+
+
+def render_diverged(table: SuiteTable) -> list[str]:
+    """The cells whose SAC critic left the range the reward allows, each with the measured reason."""
+    cells = [c for c in table.cells if c.diverged]
+    if not cells:
+        return []
+    return [
+        f"### Diverged cells{DIVERGED_MARK}", "",
+        "Their critic left the range the reward allows (`ifobench.harness.health`: the soft-return bound "
+        "(r_max + alpha_max |A| log 2) / (1 - gamma), or a TD error of over 10 one-step reward scales); their success "
+        "says more about the RL core than about the method.", "",
+        *(f"- `{c.submission}` `{c.task}` seed {c.seed}: {c.diverged}" for c in cells), "",
+    ]
+
+
+def render_ceiling(table: SuiteTable) -> list[str]:
+    """Every learned submission's pooled success per task divided by the RL ceiling's, on the tasks it has."""
+    ceiling = next((r for r in table.rows if r.name == CEILING), None)
+    if ceiling is None:
+        return []
+    tasks = [t for t in table.tasks if t in ceiling.tasks]
+    header = ["submission", *(f"`{t}`" for t in tasks)]
+    lines = [f"### Against the RL ceiling (`{CEILING}`)", "",
+             f"Pooled success per task divided by `{CEILING}`'s ({MISSING} where it has 0), then `{CEILING}`'s own "
+             "success with its seeds. Above 1: the method beats SAC given the true dense reward at the same budget.", "",
+             *_table_head(header)]
+    for row in sorted(table.rows, key=lambda r: r.name):
+        if row.track == REFERENCE:
+            continue
+        ratios = [f"{row.tasks[t].rate / ceiling.tasks[t].rate:.2f}" if t in row.tasks and ceiling.tasks[t].rate > 0
+                  else MISSING for t in tasks]
+        lines.append(_table_row([f"`{row.name}`", *ratios]))
+    lines.append(_table_row([f"`{CEILING}` success", *(_task_cell(ceiling.tasks[t]) for t in tasks)]))
     return [*lines, ""]
 
 
@@ -511,7 +589,8 @@ def render(tables: list[SuiteTable], results_label: str, comparisons: Sequence[C
         for track in TRACKS:
             lines += render_track(table, ranking, track)
         lines += render_comparisons(table, comparisons)
-        lines += render_seeds(table) + render_curves(table) + render_notes(table)
+        lines += render_ceiling(table) + render_seeds(table) + render_diverged(table)
+        lines += render_curves(table) + render_notes(table)
         lines += render_provenance(table, results_label)
     return "\n".join(lines)
 

@@ -19,12 +19,18 @@ def register(groups: argparse._SubParsersAction) -> None:
     run.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
     run.add_argument("--threads", type=int, default=1, help="torch threads for training (default 1)")
     run.add_argument("--cache", help="demonstration cache directory (default: cache/demos)")
-    run.add_argument("--results", help="results directory (default: leaderboard/results)")
+    run.add_argument("--results", help="results directory (default: leaderboard/results; validation/results with "
+                     "--goals validation)")
+    run.add_argument("--goals", choices=("evaluation", "validation"), default="evaluation",
+                     help="score on the suite's evaluation goals (the leaderboard) or its validation goals (design "
+                          "choices; never the leaderboard's folder)")
     run.set_defaults(func=_run)
     status = commands.add_parser("status", help="each cell of a suite: finished, partly trained (resumable) or to run")
     status.add_argument("submissions", nargs="+", help="submission folders, e.g. baselines/gail baselines/gaifo")
     status.add_argument("--suite", required=True, help="suite name or path")
-    status.add_argument("--results", help="results directory (default: leaderboard/results)")
+    status.add_argument("--results", help="results directory (default: leaderboard/results, or validation/results)")
+    status.add_argument("--goals", choices=("evaluation", "validation"), default="evaluation",
+                        help="the grid on the evaluation goals or on the validation goals")
     status.set_defaults(func=_status)
     suites = commands.add_parser("suites", help="list the suites")
     suites.set_defaults(func=_suites)
@@ -33,11 +39,13 @@ def register(groups: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifobench.harness.runner import DEMOS_CACHE, RESULTS_DIR, run_grid
+    from ifobench.harness.runner import DEMOS_CACHE, RESULTS_DIR, VALIDATION_DIR, run_grid
 
-    results = Path(args.results) if args.results else RESULTS_DIR
+    default = VALIDATION_DIR if args.goals == "validation" else RESULTS_DIR
+    results = Path(args.results) if args.results else default
     cache = Path(args.cache) if args.cache else DEMOS_CACHE
-    records = run_grid(args.submissions, args.suite, args.seeds, args.tasks, args.workers, results, cache, threads=args.threads)
+    records = run_grid(args.submissions, args.suite, args.seeds, args.tasks, args.workers, results, cache,
+                       threads=args.threads, goals=args.goals)
     for r in records:
         print(f"{r['submission']['name']:<10} {r['task']:<26} seed {r['seed']}  success {r['evaluation']['success_rate']:.2f}"
               f"  env steps {r['env_steps']}  train {r['wall_time_s']['train']:.0f}s")
@@ -48,12 +56,11 @@ def _run(args: argparse.Namespace) -> int:
 def _status(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ifobench.harness.runner import RESULTS_DIR, cell_status
+    from ifobench.harness.runner import RESULTS_DIR, VALIDATION_DIR, cell_status, grid_suite
     from ifobench.harness.submission import load_submission
-    from ifobench.harness.suite import load_suite
 
-    suite = load_suite(args.suite)
-    results = Path(args.results) if args.results else RESULTS_DIR
+    results = Path(args.results) if args.results else VALIDATION_DIR if args.goals == "validation" else RESULTS_DIR
+    suite = grid_suite(args.suite, args.goals, results)
     for folder in args.submissions:
         submission = load_submission(folder)
         print(f"{submission.name} on {suite.name} (budget {suite.budget:,} env steps)")

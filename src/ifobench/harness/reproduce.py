@@ -22,6 +22,7 @@ from ifobench.data.atomic import write_json_atomic
 from ifobench.data.provenance import sha256_file
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
 from ifobench.harness.errors import ProtocolError
+from ifobench.harness.health import RL_CORE_VERSION, old_core
 from ifobench.harness.results import REPO_ROOT, SCHEMA, run_provenance
 from ifobench.harness.submission import Submission, load_submission
 from ifobench.harness.suite import Suite, cell_config, load_suite
@@ -81,6 +82,11 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
         verdict = "reproduces exactly" if same else "DOES NOT reproduce"
         return Reproduction(same, f"{cell}: re-evaluated saved policy on {len(again['episodes'])} goals: success "
                                   f"{again['success_rate']:.3f} vs recorded {recorded['success_rate']:.3f}; {verdict}")
+    version = old_core(record)
+    if version is not None:
+        raise ProtocolError(f"{path}: trained on RL core {version}, this code has core {RL_CORE_VERSION}; retrain it at "
+                            f"its commit {record['provenance'].get('git_commit')} (verify without --retrain still "
+                            "checks its policy)")
     from ifobench.harness.runner import run_cell
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -12,9 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from ifobench import __version__
+from ifobench.harness.health import RL_CORE_VERSION
 
 REPO_ROOT = Path(__file__).resolve().parents[3]
 RESULTS_DIR = REPO_ROOT / "leaderboard" / "results"
+VALIDATION_DIR = REPO_ROOT / "validation" / "results"
+"""results on the suites' validation goals (design choices), kept apart from the leaderboard's"""
 SCHEMA = "ifobench-result/1"
 
 
@@ -63,6 +66,7 @@ def run_provenance() -> dict[str, Any]:
     lock = REPO_ROOT / "requirements.lock"
     return {
         "ifobench_version": __version__,
+        "rl_core": RL_CORE_VERSION,
         "git_commit": _git("rev-parse", "HEAD"),
         "git_dirty": bool(_git("status", "--porcelain", "--untracked-files=no", "--", "src", "baselines", "benchmark")),
         "lock_sha256": hashlib.sha256(lock.read_bytes()).hexdigest() if lock.is_file() else None,

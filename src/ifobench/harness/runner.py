@@ -36,9 +36,12 @@ from ifobench.data.atomic import give_default_modes, write_json_atomic
 from ifobench.data.download import card_for_recipe, check_files
 from ifobench.data.provenance import sha256_file
 from ifobench.envs import N_GOALS
+from ifobench.harness.health import cell_divergence, old_core
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
 from ifobench.harness.errors import ProtocolError
-from ifobench.harness.results import REPO_ROOT, RESULTS_DIR, SCHEMA, made_with, read_result, result_path, run_provenance
+from ifobench.harness.results import (
+    REPO_ROOT, RESULTS_DIR, SCHEMA, VALIDATION_DIR, made_with, read_result, result_path, run_provenance,
+)
 from ifobench.harness.submission import CHECKPOINT_SUFFIXES, Submission, load_submission
 from ifobench.harness.suite import Suite, cell_config, load_suite
 from ifobench.harness.training_env import TrainingEnvs
@@ -216,7 +219,7 @@ def run_cell(
     demos = load_demos(dataset, with_actions=submission.uses_actions)
     bar = tqdm(total=suite.budget, desc=f"  train {task} seed {seed}", unit="step", leave=False,
                disable=not progress or suite.budget == 0, miniters=500, mininterval=2.0)
-    envs = TrainingEnvs(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update())
+    envs = TrainingEnvs(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update(), submission.privileges)
     result_file = result_path(results_dir, suite.name, submission.name, task, seed)
     final_dir, workdir = result_file.with_suffix(".policy"), work_dir(result_file)
     log = TrainingLog(suite, task, envs, workdir, submission, workers, cell_key(submission, suite, task, seed))
@@ -276,11 +279,13 @@ def _relative(path: Path) -> str:
 
 def _finished(record: dict[str, Any] | None, suite: Suite, submission: Submission) -> bool:
     """A cell is done when its result exists and was made under the suite's current cell config and the
-    submission's current entry point and hyperparameters; any other result is stale and the cell runs again."""
+    submission's current entry point and hyperparameters, and (for a SAC cell) on the current RL core; any other
+    result is stale and the cell runs again."""
     return (
         record is not None
         and cell_config(record["config"], record["task"]) == suite.cell_config(record["task"])
         and made_with(record["submission"], submission.entry_point, submission.hyperparameters)
+        and old_core(record) is None
     )
 
 
@@ -295,7 +300,7 @@ def cell_status(submission: Submission, suite: Suite, task: str, seed: int, resu
     path = result_path(results_dir, suite.name, submission.name, task, seed)
     record = read_result(path)
     if _finished(record, suite, submission):
-        return f"success {record['evaluation']['success_rate']:.2f}"
+        return f"success {record['evaluation']['success_rate']:.2f}" + (" (critic diverged)" if cell_divergence(record) else "")
     lock = cell_lock_file(path)
     running = ""
     if lock.is_file():
@@ -303,25 +308,42 @@ def cell_status(submission: Submission, suite: Suite, task: str, seed: int, resu
             running = "" if free else "running, "
     saved = saved_state(work_dir(path) / "state", cell_key(submission, suite, task, seed))
     if saved is None:
-        return running + ("to run" if record is None else "to run (stale result: suite or hyperparameters changed)")
+        if record is None:
+            return running + "to run"
+        why = f"trained on RL core {old_core(record)}" if old_core(record) else "suite or hyperparameters changed"
+        return running + f"to run (stale result: {why})"
     return f"{running}trained {saved['envs']['used']}/{suite.budget}"
+
+
+def grid_suite(suite_name: str, goals: str, results_dir: Path) -> Suite:
+    """The suite a grid runs: scored on its evaluation goals, or on its validation goals, whose results must never
+    be written into the leaderboard's tree."""
+    suite = load_suite(suite_name)
+    if goals == "evaluation":
+        return suite
+    if goals != "validation":
+        raise ProtocolError(f"--goals must be 'evaluation' or 'validation', got '{goals}'")
+    if Path(results_dir).resolve().is_relative_to(RESULTS_DIR.resolve()):
+        raise ProtocolError(f"--results {results_dir}: validation results never go into the leaderboard's "
+                            f"{_relative(RESULTS_DIR)}; use another folder (default {_relative(VALIDATION_DIR)})")
+    return suite.on_validation_goals()
 
 
 def run_grid(
     submission_dirs: str | Path | list[str | Path], suite_name: str, seeds: list[int] | None = None,
     tasks: list[str] | None = None, workers: int = 1, results_dir: Path = RESULTS_DIR, cache: Path = DEMOS_CACHE,
-    progress: bool = True, threads: int = 1,
+    progress: bool = True, threads: int = 1, goals: str = "evaluation",
 ) -> list[dict[str, Any]]:
     """Run every missing cell of the grid; finished cells are skipped (resume).
 
     With several submissions the cells go breadth first: seed by seed, task by task, every submission in turn, so
     that an interrupted grid has covered as many methods and tasks as it could. Cells that another process is
-    running are skipped.
+    running are skipped. ``goals="validation"`` scores on the suite's validation goals (for design choices).
     """
     if isinstance(submission_dirs, (str, Path)):
         submission_dirs = [submission_dirs]
     submissions = [load_submission(d) for d in submission_dirs]
-    suite = load_suite(suite_name)
+    suite = grid_suite(suite_name, goals, results_dir)
     tasks = list(tasks or suite.tasks)
     unknown = [t for t in tasks if t not in suite.tasks]
     if unknown:
@@ -337,5 +359,9 @@ def run_grid(
         path = result_path(results_dir, suite.name, submission.name, task, seed)
         with file_lock(cell_lock_file(path), wait=False) as mine:
             if mine and not _done(path, suite, submission):  # another process may have finished it meanwhile
-                records.append(run_cell(submission, suite, task, seed, workers, results_dir, cache, threads, progress))
+                record = run_cell(submission, suite, task, seed, workers, results_dir, cache, threads, progress)
+                diverged = cell_divergence(record)
+                if diverged:
+                    tqdm.write(f"warning: {path}: the critic diverged ({diverged}); the leaderboard marks the cell")
+                records.append(record)
     return records

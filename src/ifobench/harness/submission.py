@@ -26,6 +26,12 @@ from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
 
 TRACKS = ("ifo", "oracle", "reference")
+PRIVILEGES = {
+    "dense_reward": "Meta-World's dense reward (reward_function_version v2, [0, 10] a step) returned by the training "
+                    "env's step()",
+}
+"""What a ``reference`` submission may be given beyond the protocol (``privileges = [...]`` in its toml); an ``ifo``
+or ``oracle`` submission that asks for any is refused, so a ceiling can never enter an imitation track."""
 CHECKPOINT_SUFFIXES = (".safetensors", ".json")
 
 
@@ -54,6 +60,7 @@ class Submission:
     description: str
     folder: Path
     hyperparameters: dict[str, Any] = field(default_factory=dict)
+    privileges: tuple[str, ...] = ()
 
     @property
     def uses_actions(self) -> bool:
@@ -76,7 +83,7 @@ class Submission:
             raise ProtocolError(f"submission '{self.name}': field 'hyperparameters': {e}") from None
 
     def as_dict(self) -> dict[str, Any]:
-        return {
+        record = {
             "name": self.name,
             "track": self.track,
             "entry_point": self.entry_point,
@@ -85,6 +92,9 @@ class Submission:
             "hyperparameters": self.hyperparameters,
             "folder": self.folder.name,
         }
+        if self.privileges:  # only then, so that the records (and resumable saves) of other submissions are unchanged
+            record["privileges"] = list(self.privileges)
+        return record
 
 
 def import_submission_module(folder: Path, module_name: str):
@@ -133,9 +143,15 @@ def load_submission(folder: str | Path) -> Submission:
     hyperparameters = raw.get("hyperparameters", {})
     if not isinstance(hyperparameters, dict):
         raise ProtocolError(f"{who}: field 'hyperparameters' must be a table")
-    unknown = set(raw) - {"name", "track", "entry_point", "paper", "description", "hyperparameters"}
+    unknown = set(raw) - {"name", "track", "entry_point", "paper", "description", "hyperparameters", "privileges"}
     if unknown:
         raise ProtocolError(f"{who}: unknown field(s) {', '.join(sorted(unknown))}")
+    privileges = raw.get("privileges", [])
+    if not isinstance(privileges, list) or not all(p in PRIVILEGES for p in privileges):
+        raise ProtocolError(f"{who}: field 'privileges' must be a list of {', '.join(map(repr, PRIVILEGES))}")
+    if privileges and track != "reference":
+        raise ProtocolError(f"{who}: field 'privileges': only a reference submission may be privileged, "
+                            f"this one is on the '{track}' track")
     submission = Submission(
         name=text("name"),
         track=track,
@@ -144,6 +160,7 @@ def load_submission(folder: str | Path) -> Submission:
         description=text("description", required=False),
         folder=folder.resolve(),
         hyperparameters=hyperparameters,
+        privileges=tuple(privileges),
     )
     submission.method_class()
     return submission

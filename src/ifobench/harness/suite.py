@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import tomllib
@@ -47,11 +48,24 @@ class Suite:
     budget: int
     evaluation: Evaluation
     path: str
+    validation_goal_seed: int | None = None
+    """goals for design choices (``bench run --goals validation``), disjoint from the demonstrations' and the
+    evaluation's; results on them go to their own tree and never enter the leaderboard"""
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("path")
+        if d["validation_goal_seed"] is None:  # suites without one keep the records (and hash) they had
+            d.pop("validation_goal_seed")
         return d
+
+    def on_validation_goals(self) -> Suite:
+        """This suite scored on its validation goals instead of the evaluation goals."""
+        if self.validation_goal_seed is None:
+            raise ProtocolError(f"{self.path}: suite '{self.name}' has no [validation] goal_seed")
+        return dataclasses.replace(
+            self, evaluation=dataclasses.replace(self.evaluation, goal_seed=self.validation_goal_seed)
+        )
 
     @property
     def hash(self) -> str:
@@ -107,6 +121,10 @@ def load_suite(name_or_path: str | Path) -> Suite:
     except ValueError as e:
         raise ProtocolError(f"{path}: field 'tasks': {e}") from None
     demos_t, train_t, eval_t = table("demos"), table("training"), table("evaluation")
+    validation_t = raw.get("validation", {})
+    if not isinstance(validation_t, dict):
+        raise ProtocolError(f"{path}: field 'validation' must be a table")
+    validation_seed = field(validation_t, "goal_seed", int, "validation.") if validation_t else None
     demos = DemoRecipe(
         source=field(demos_t, "source", str, "demos."),
         episodes=field(demos_t, "episodes", int, "demos."),
@@ -130,6 +148,7 @@ def load_suite(name_or_path: str | Path) -> Suite:
         budget=field(train_t, "budget", int, "training."),
         evaluation=evaluation,
         path=str(path),
+        validation_goal_seed=validation_seed,
     )
     checks = [
         (demos.source == "scripted", "demos.source", "only 'scripted' demonstrations are built by the runner"),
@@ -141,6 +160,8 @@ def load_suite(name_or_path: str | Path) -> Suite:
         (evaluation.checkpoints >= 1, "evaluation.checkpoints", "must be >= 1"),
         (1 <= evaluation.checkpoint_episodes <= evaluation.episodes, "evaluation.checkpoint_episodes", "must be 1..episodes"),
         (suite.budget >= 0, "training.budget", "must be >= 0"),
+        (validation_seed not in (demos.seed, evaluation.goal_seed), "validation.goal_seed",
+         "must differ from demos.seed and evaluation.goal_seed"),
         (all(isinstance(s, int) for s in suite.seeds) and suite.seeds, "seeds", "must be a non-empty list of integers"),
     ]
     for ok, name, problem in checks:

@@ -2,7 +2,8 @@
 
 Every ``step`` of every env made by one ``make_env`` counts against one budget; the step that would exceed it
 raises :class:`BudgetExceeded`. Rewards are 0.0 and ``info`` is empty, so imitation methods never see
-Meta-World's reward or success signal. ``reset()`` draws a training goal (from the demonstrations' goal seed,
+Meta-World's reward or success signal; only a ``reference`` submission with the ``dense_reward`` privilege (the
+RL ceiling) gets Meta-World's reward, and never ``info``. ``reset()`` draws a training goal (from the demonstrations' goal seed,
 never the evaluation seed) with a generator seeded by the run seed.
 """
 
@@ -36,9 +37,10 @@ class StepCounter:
 class BudgetedEnv(gym.Wrapper):
     """A Meta-World task whose steps are counted and whose reward is hidden."""
 
-    def __init__(self, env: MetaWorldTask, counter: StepCounter, seed: int):
+    def __init__(self, env: MetaWorldTask, counter: StepCounter, seed: int, dense_reward: bool = False):
         super().__init__(env)
         self.counter = counter
+        self.dense_reward = dense_reward
         self._goals = np.random.default_rng([seed, env.goal_seed])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -48,8 +50,8 @@ class BudgetedEnv(gym.Wrapper):
 
     def step(self, action):
         self.counter.take()
-        obs, _, terminated, truncated, _ = self.env.step(action)
-        return obs, 0.0, terminated, truncated, {}
+        obs, reward, terminated, truncated, _ = self.env.step(action)
+        return obs, float(reward) if self.dense_reward else 0.0, terminated, truncated, {}
 
 
 class TrainingEnvs:
@@ -57,14 +59,16 @@ class TrainingEnvs:
     each env's goal generator)."""
 
     def __init__(self, task: str, goal_seed: int, budget: int, seed: int,
-                 on_step: Callable[[int], None] | None = None):
+                 on_step: Callable[[int], None] | None = None, privileges: tuple[str, ...] = ()):
         self.task, self.goal_seed, self.seed = task, goal_seed, seed
+        self.dense_reward = "dense_reward" in privileges
         self.counter = StepCounter(budget, on_step)
         self.envs: list[BudgetedEnv] = []
         self._restore: list[dict[str, Any]] = []
 
     def make_env(self) -> gym.Env:
-        env = BudgetedEnv(MetaWorldTask(self.task, self.goal_seed), self.counter, seed=self.seed * 1000 + len(self.envs) + 1)
+        env = BudgetedEnv(MetaWorldTask(self.task, self.goal_seed), self.counter,
+                          seed=self.seed * 1000 + len(self.envs) + 1, dense_reward=self.dense_reward)
         if len(self._restore) > len(self.envs):
             env._goals.bit_generator.state = self._restore[len(self.envs)]
         self.envs.append(env)

@@ -59,7 +59,7 @@ class HarnessLog:
             checkpoint(policy)
 
 
-def _config(cls: type, overrides: dict[str, Any], fixed: dict[str, Any], table: str) -> Any:
+def config_from_table(cls: type, overrides: dict[str, Any], fixed: dict[str, Any], table: str) -> Any:
     """``cls(**overrides, **fixed)``; TOML arrays become tuples; a key that is not a field, or that overrides
     what the paper fixes, is a ``TypeError`` (which the harness reports as a bad hyperparameter)."""
     names = {f.name for f in dataclasses.fields(cls)}
@@ -71,6 +71,14 @@ def _config(cls: type, overrides: dict[str, Any], fixed: dict[str, Any], table: 
         raise TypeError(f"table '{table}': {', '.join(sorted(clash))} is fixed by the method's paper")
     values = {k: tuple(v) if isinstance(v, list) else v for k, v in {**overrides, **fixed}.items()}
     return cls(**values)
+
+
+def sac_config(overrides: dict[str, Any]) -> SACConfig:
+    """A submission's ``sac`` table as a ``SACConfig``; ``num_threads`` defaults to the harness's torch threads."""
+    config = config_from_table(SACConfig, overrides, {}, "sac")
+    if "num_threads" not in overrides:
+        config = dataclasses.replace(config, num_threads=torch.get_num_threads())
+    return config
 
 
 @dataclass
@@ -89,8 +97,8 @@ class AdversarialImitation:
     """whether the discriminator reads the expert's actions (oracle track)"""
 
     def __post_init__(self) -> None:
-        self.sac_config: SACConfig = _config(SACConfig, self.sac, {}, "sac")
-        self.discriminator_config: DiscriminatorConfig = _config(
+        sac_config(self.sac)  # a bad key fails when the submission is built, not when training starts
+        self.discriminator_config: DiscriminatorConfig = config_from_table(
             DiscriminatorConfig, self.discriminator, self.paper, "discriminator"
         )
 
@@ -99,8 +107,5 @@ class AdversarialImitation:
         obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
         expert = expert_trajectories(demos, self.uses_actions)
         reward = AdversarialReward(self.discriminator_config, expert, obs_dim, act_dim, seed)
-        config = self.sac_config
-        if "num_threads" not in self.sac:
-            config = dataclasses.replace(config, num_threads=torch.get_num_threads())
         checkpoint = getattr(log, "checkpoints", None)
-        return train_sac(env, reward, budget, seed, config, log=HarnessLog(log), checkpoint=checkpoint)
+        return train_sac(env, reward, budget, seed, sac_config(self.sac), log=HarnessLog(log), checkpoint=checkpoint)

@@ -7,17 +7,25 @@ import torch
 
 CLIP = 10.0
 """Normalised observations are clipped to [-CLIP, CLIP]."""
+STD_FLOOR = 1e-2
+"""Smallest std (in the observation's own units: 1 cm, 0.01 of a quaternion component) an observation dimension
+is divided by. Without it a dimension that barely moved so far (push-v3's puck height and quaternion, std 5e-6 to
+4e-7 under random actions) is divided by sqrt(eps) = 1e-4: the first touch of the puck (1 mm) puts it at the clip
+bound, 10, where the critic has never been fitted, and its Q values there diverged (issue 26,
+``perf/results/sac_divergence.txt``)."""
 
 
 class RunningNorm:
     """Welford running mean and variance of observations; ``normalize`` uses the copy taken at the last ``freeze``.
 
     The loop freezes at episode ends, so acting and every update within an episode use the same statistics.
+    The std used is ``max(sqrt(var + eps), std_floor)``; ``std_floor=0`` is the normaliser before issue 26.
     """
 
-    def __init__(self, dim: int, clip: float = CLIP, eps: float = 1e-8):
+    def __init__(self, dim: int, clip: float = CLIP, eps: float = 1e-8, std_floor: float = STD_FLOOR):
         self.clip = clip
         self.eps = eps
+        self.std_floor = std_floor
         self.count = 0
         self.mean = np.zeros(dim)
         self.m2 = np.zeros(dim)
@@ -35,7 +43,8 @@ class RunningNorm:
         """Copy the current statistics into the tensors ``normalize`` uses."""
         if self.count > 1:
             self.frozen_mean = torch.as_tensor(self.mean, dtype=torch.float32)
-            self.frozen_std = torch.as_tensor(np.sqrt(self.m2 / self.count + self.eps), dtype=torch.float32)
+            std = np.maximum(np.sqrt(self.m2 / self.count + self.eps), self.std_floor)
+            self.frozen_std = torch.as_tensor(std, dtype=torch.float32)
 
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
         return ((x - self.frozen_mean) / self.frozen_std).clamp(-self.clip, self.clip)

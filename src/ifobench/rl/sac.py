@@ -32,7 +32,7 @@ from ifobench.rl.checkpoint import (
 )
 from ifobench.rl.hooks import Conditioner, RewardModel, Relabel, bind
 from ifobench.rl.networks import Actor, TwinCritic
-from ifobench.rl.normalizer import CLIP, RunningNorm
+from ifobench.rl.normalizer import CLIP, STD_FLOOR, RunningNorm
 from ifobench.rl.replay import Batch, ReplayBuffer
 
 
@@ -60,6 +60,9 @@ class SACConfig:
     """entropy target of the temperature loss; None means -|A|"""
     normalize_obs: bool = True
     """normalise observations by running statistics, frozen at each episode end"""
+    obs_std_floor: float = STD_FLOOR
+    """smallest std an observation dimension is divided by (0: the RL core before issue 26, whose push-v3 critics
+    diverged; see ``ifobench.rl.normalizer.STD_FLOOR``)"""
     num_threads: int = 2
     """torch CPU threads"""
     log_every: int = 1000
@@ -85,7 +88,7 @@ class SACAgent:
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), **adam)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), **adam)
         self.alpha_opt = torch.optim.Adam([self.log_alpha], **adam)
-        self.norm = RunningNorm(obs_dim)
+        self.norm = RunningNorm(obs_dim, std_floor=config.obs_std_floor)
         self.generator = torch.Generator().manual_seed(seed)
         self._critic_params = list(self.critic.parameters())
         self._target_params = list(self.critic_target.parameters())
@@ -149,6 +152,8 @@ class SACAgent:
             "alpha": alpha[0],
             "entropy": -log_prob.detach().mean(),
             "reward": reward.mean(),
+            "q_mean": q.detach().mean(),
+            "q_max": q.detach().max(),
         }
 
     def policy(self) -> SACPolicy:
