@@ -266,10 +266,48 @@ def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, ca
     retrained = reproduce(path, retrain=True, tolerance=0.0)
     assert retrained.reproduced and "reproduces exactly" in retrained.summary
     record = json.loads(path.read_text())
-    record["evaluation"]["episodes"][0]["episode_return"] += 1.0
+    record["evaluation"]["episodes"][0]["episode_return"] += 10.0
+    record["evaluation"]["mean_return"] += 10.0 / len(record["evaluation"]["episodes"])  # edited consistently
     path.write_text(json.dumps(record))
     changed = reproduce(path)
     assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("evaluation.success_rate", 1.0, "field 'evaluation.success_rate' is 1.0, but its episodes give 0.0"),
+    ("evaluation.median_steps_to_success", 12.0, "field 'evaluation.median_steps_to_success' is 12.0"),
+    ("curve", [{"env_steps": 1500, "success_rate": 0.4, "mean_return": 0.0, "median_steps_to_success": None}],
+     "field 'curve': points at [1500] env steps, the suite measures at [1000, 2000]"),
+    ("env_steps", 5000, "field 'env_steps' is 5000, outside 0..budget"),
+    ("suite.hash", "0" * 16, "field 'suite.hash' is not the hash of the recorded suite 'config'"),
+    ("submission.folder", "../../../elsewhere/sub", "field 'submission.folder' must be the name of a folder in"),
+    ("checkpoint.policy_class", "subprocess:Popen", "field 'checkpoint.policy_class' must name a class of ifobench"),
+    ("provenance.git_commit", "not-a-commit", "field 'provenance.git_commit' must be 40 hex digits"),
+    ("suite", None, "a field is missing or of the wrong type"),
+])
+def test_verify_checks_every_number_a_result_shows_and_trusts_no_path_in_it(tmp_path, cache, capsys, field, value,
+                                                                            message):
+    from ifobench.leaderboard import load_cells
+
+    sub = load_submission(REPO / "baselines" / "random")
+    run_cell(sub, load_suite("smoke"), "reach-v3", 4, results_dir=tmp_path, cache=cache)
+    path = tmp_path / "smoke/random/reach-v3/seed-4.json"
+    record = json.loads(path.read_text())
+    *parents, key = field.split(".")
+    target = record
+    for name in parents:
+        target = target[name]
+    if value is None:
+        del target[key]
+    else:
+        target[key] = value
+    path.write_text(json.dumps(record))
+    assert main(["leaderboard", "verify", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    if field != "submission.folder":  # build reads no code; its own check of the folder name is in load_cell
+        with pytest.raises(ValueError, match="field '"):
+            load_cells(tmp_path)
 
 
 def test_reevaluate_rewrites_the_evaluation_and_reevaluate_and_verify_refuse_a_changed_policy(tmp_path, cache, capsys):
@@ -281,6 +319,7 @@ def test_reevaluate_rewrites_the_evaluation_and_reevaluate_and_verify_refuse_a_c
     record = json.loads(path.read_text())
     true_return = record["evaluation"]["episodes"][0]["episode_return"]
     record["evaluation"]["episodes"][0]["episode_return"] += 1.0
+    record["evaluation"]["mean_return"] += 1.0 / len(record["evaluation"]["episodes"])
     path.write_text(json.dumps(record))
     assert main(["leaderboard", "reevaluate", str(path)]) == 0
     assert "(1 of 10 episodes changed)" in capsys.readouterr().out

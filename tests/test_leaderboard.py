@@ -14,6 +14,7 @@ import pytest
 
 from ifobench.cli import build_parser
 from ifobench.data.errors import DatasetError
+from ifobench.harness.check import suite_hash
 from ifobench.leaderboard import (
     aggregate,
     build,
@@ -41,7 +42,7 @@ def _record(submission: str, track: str, task: str, seed: int, successes: int) -
         {"goal": g, "success": w, "episode_return": 100.0 * w, "first_success_step": 40 if w else None}
         for g, w in enumerate(wins)
     ]
-    evaluation = {"goal_seed": 2027, "episodes": EPISODES, "horizon": 500, "checkpoints": 1, "checkpoint_episodes": 5}
+    evaluation = {"goal_seed": 2027, "episodes": EPISODES, "horizon": 500, "checkpoints": 2, "checkpoint_episodes": 5}
     demos = {"source": "scripted", "episodes": 2, "seed": 0, "action_noise": 0.0}
     suite = {"name": "tiny", "version": 1, "description": "test", "tasks": list(TASKS), "seeds": [0, 1],
              "demos": demos, "budget": 1000, "evaluation": evaluation}
@@ -49,7 +50,7 @@ def _record(submission: str, track: str, task: str, seed: int, successes: int) -
                "median_steps_to_success": 40.0 if successes else None}
     return {
         "schema": "ifobench-result/1",
-        "suite": {"name": "tiny", "version": 1, "hash": "0123456789abcdef"},
+        "suite": {"name": "tiny", "version": 1, "hash": suite_hash(suite)},
         "submission": {"name": submission, "track": track, "entry_point": "m:C", "paper": f"{submission} et al. 2020",
                        "description": "test", "hyperparameters": {}, "folder": submission},
         "task": task,
@@ -69,7 +70,7 @@ def _record(submission: str, track: str, task: str, seed: int, successes: int) -
         "checkpoint": {"path": f"leaderboard/checkpoints/tiny/{submission}/{task}/seed-{seed}", "policy_class": "m:P",
                        "files": {}},
         "config": suite,
-        "provenance": {"git_commit": "c0ffee" * 7, "git_dirty": False, "lock_sha256": "10c4" * 16, "versions": {},
+        "provenance": {"git_commit": "c0ffee" * 6 + "c0ff", "git_dirty": False, "lock_sha256": "10c4" * 16, "versions": {},
                        "machine": "x86_64 Test CPU, 2 CPUs"},
     }
 

@@ -25,6 +25,8 @@ import numpy as np
 from ifobench.data.atomic import write_text_atomic
 from ifobench.data.tomlfile import read_toml
 from ifobench.envs import EVAL_GOAL_SEED
+from ifobench.harness.check import FOLDER_NAME, check_result
+from ifobench.harness.errors import ProtocolError
 from ifobench.harness.health import RL_CORE_VERSION, cell_divergence, old_core
 from ifobench.harness.results import SCHEMA, made_with
 
@@ -163,7 +165,10 @@ def _field(record: Any, dotted: str, path: Path) -> Any:
 def _check_current(record: dict[str, Any], path: Path, baselines: Path) -> None:
     """A cell of a submission kept under ``baselines`` must have been made with the entry point and hyperparameters
     its ``submission.toml`` has now, so that no table shows an older configuration under the current name."""
-    toml_file = baselines / _field(record, "submission.folder", path) / "submission.toml"
+    folder = _field(record, "submission.folder", path)
+    if not isinstance(folder, str) or not FOLDER_NAME.fullmatch(folder):
+        raise ValueError(f"{path}: field 'submission.folder' must be the name of a folder in {baselines}, got {folder!r}")
+    toml_file = baselines / folder / "submission.toml"
     if not toml_file.is_file():
         return
     current = tomllib.loads(toml_file.read_text())
@@ -185,6 +190,10 @@ def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> C
     get = partial(_field, record, path=path)
     if get("schema") != SCHEMA:
         raise ValueError(f"{path}: field 'schema' is {get('schema')!r}, expected {SCHEMA!r}")
+    try:
+        check_result(record, path)
+    except ProtocolError as e:
+        raise ValueError(str(e)) from None
     if get("evaluation.goal_seed") != EVAL_GOAL_SEED:
         raise ValueError(f"{path}: field 'evaluation.goal_seed' is {get('evaluation.goal_seed')}, not the evaluation "
                          f"seed {EVAL_GOAL_SEED}: a validation result never enters the leaderboard")

@@ -21,10 +21,12 @@ def register(groups: argparse._SubParsersAction) -> None:
     verify.add_argument("--retrain", action="store_true", help="retrain from the recorded config instead of re-evaluating the saved policy")
     verify.add_argument("--tolerance", type=float, default=0.1, help="allowed |success-rate difference| when retraining")
     verify.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    verify.add_argument("--baselines", help="the only folder whose submissions a result may name (default: baselines/)")
     verify.set_defaults(func=_verify)
     reevaluate = commands.add_parser("reevaluate", help="evaluate result cells' saved policies again with this harness and record it")
     reevaluate.add_argument("results", nargs="+", help="result JSONs under leaderboard/results")
     reevaluate.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    reevaluate.add_argument("--baselines", help="the only folder whose submissions a result may name (default: baselines/)")
     reevaluate.set_defaults(func=_reevaluate)
 
 
@@ -43,18 +45,25 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _verify(args: argparse.Namespace) -> int:
-    from ifobench.harness.reproduce import reproduce
+    from pathlib import Path
 
-    report = reproduce(args.result, retrain=args.retrain, tolerance=args.tolerance, workers=args.workers)
+    from ifobench.harness.reproduce import BASELINES, reproduce
+
+    baselines = Path(args.baselines) if args.baselines else BASELINES
+    report = reproduce(args.result, retrain=args.retrain, tolerance=args.tolerance, workers=args.workers,
+                       baselines=baselines)
     print(report.summary)
     return 0 if report.reproduced else 1
 
 
 def _reevaluate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from tqdm import tqdm
 
-    from ifobench.harness.reproduce import reevaluate
+    from ifobench.harness.reproduce import BASELINES, reevaluate
 
+    baselines = Path(args.baselines) if args.baselines else BASELINES
     for result in tqdm(args.results, desc="re-evaluate", unit="cell", disable=len(args.results) == 1):
-        tqdm.write(reevaluate(result, workers=args.workers))
+        tqdm.write(reevaluate(result, workers=args.workers, baselines=baselines))
     return 0

@@ -21,11 +21,15 @@ from pathlib import Path
 from ifobench.data.atomic import write_json_atomic
 from ifobench.data.provenance import sha256_file
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
+from ifobench.harness.check import check_result, policy_class, submission_folder
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.health import RL_CORE_VERSION, old_core
 from ifobench.harness.results import REPO_ROOT, SCHEMA, run_provenance
 from ifobench.harness.submission import Submission, load_submission
 from ifobench.harness.suite import Suite, cell_config, load_suite
+
+
+BASELINES = REPO_ROOT / "baselines"
 
 
 @dataclass
@@ -35,12 +39,14 @@ class Reproduction:
 
 
 def _load_record(path: Path) -> dict:
+    """The result at ``path``, checked for consistency (``harness.check``) before anything of it is used."""
     try:
         record = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise ProtocolError(f"{path}: cannot read result ({e})") from None
-    if record.get("schema") != SCHEMA:
+    if not isinstance(record, dict) or record.get("schema") != SCHEMA:
         raise ProtocolError(f"{path}: field 'schema' is not {SCHEMA}")
+    check_result(record, path)
     return record
 
 
@@ -63,22 +69,25 @@ def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, wor
         if not file.is_file() or sha256_file(file) != digest:
             raise ProtocolError(f"{file}: missing or not the policy this result recorded (sha256 differs)")
     recorded = record["evaluation"]
-    module, _, qualname = record["checkpoint"]["policy_class"].partition(":")
+    module, qualname = policy_class(record, path)
     ref = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(submission.folder))
     goals = [e["goal"] for e in recorded["episodes"]]
     return summarise(evaluate(ref, record["task"], recorded["goal_seed"], goals, workers, f"submission '{submission.name}'"))
 
 
-def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1, workers: int = 1) -> Reproduction:
+def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1, workers: int = 1,
+              baselines: Path = BASELINES) -> Reproduction:
+    """Re-evaluate (or retrain) the cell of ``result`` with the submission named in it, looked up in ``baselines``;
+    it reproduces when every episode and every summary number the result shows come out the same."""
     path = Path(result)
     record = _load_record(path)
     suite = _suite_of(record, path)
-    submission = load_submission(REPO_ROOT / "baselines" / record["submission"]["folder"])
+    submission = load_submission(submission_folder(record, path, Path(baselines)))
     recorded = record["evaluation"]
     cell = _cell(record, submission)
     if not retrain:
         again = _evaluate_saved_policy(record, path, submission, workers)
-        same = again["episodes"] == recorded["episodes"]
+        same = all(again[k] == recorded[k] for k in again)
         verdict = "reproduces exactly" if same else "DOES NOT reproduce"
         return Reproduction(same, f"{cell}: re-evaluated saved policy on {len(again['episodes'])} goals: success "
                                   f"{again['success_rate']:.3f} vs recorded {recorded['success_rate']:.3f}; {verdict}")
@@ -101,12 +110,12 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
                             f"{recorded['success_rate']:.3f} (|diff| {diff:.3f}, tolerance {tolerance}); {verdict}")
 
 
-def reevaluate(result: str | Path, workers: int = 1) -> str:
+def reevaluate(result: str | Path, workers: int = 1, baselines: Path = BASELINES) -> str:
     """Evaluate the cell's saved policy again and write that evaluation, with its provenance, into the result."""
     path = Path(result)
     record = _load_record(path)
     _suite_of(record, path)
-    submission = load_submission(REPO_ROOT / "baselines" / record["submission"]["folder"])
+    submission = load_submission(submission_folder(record, path, Path(baselines)))
     recorded = record["evaluation"]
     start = time.perf_counter()
     again = _evaluate_saved_policy(record, path, submission, workers)

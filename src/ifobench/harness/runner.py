@@ -310,7 +310,7 @@ def cell_status(submission: Submission, suite: Suite, task: str, seed: int, resu
     if saved is None:
         if record is None:
             return running + "to run"
-        why = f"trained on RL core {old_core(record)}" if old_core(record) else "suite or hyperparameters changed"
+        why = f"RL core {old_core(record)}" if old_core(record) else "suite or hyperparameters changed"
         return running + f"to run (stale result: {why})"
     return f"{running}trained {saved['envs']['used']}/{suite.budget}"
 
