@@ -145,3 +145,66 @@ def test_keep_images_without_the_videos_is_refused(mt50_like, tmp_path, capsys):
     out = tmp_path / "ds"
     assert_refused(["datasets", "convert", "hub", str(copy), "--out", str(out), "--keep-images"], out, capsys,
                    str(copy / "videos" / VIDEO / "chunk-000" / "file-000.mp4"), "video file missing")
+
+
+def _flip_bytes(path: Path, at: int) -> None:
+    data = bytearray(path.read_bytes())
+    data[at : at + 16] = bytes(b ^ 0xFF for b in data[at : at + 16])
+    path.write_bytes(bytes(data))
+
+
+def test_a_source_with_flipped_bytes_is_refused(mt50_like, tmp_path, capsys):
+    """Without checksums of its own, a source is read in full: flipped bytes in its parquet metadata are found (in
+    an image column that is not converted they cannot be, which is why an ifobench source's sha256 are checked)."""
+    copy = shutil.copytree(mt50_like, tmp_path / "flipped")
+    data = next((copy / "data").rglob("*.parquet"))
+    _flip_bytes(data, data.stat().st_size - 40)
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(copy), "--out", str(out)], out, capsys, str(data),
+                   "source dataset refused: unreadable parquet file")
+
+
+def test_a_source_whose_info_miscounts_its_frames_is_refused(mt50_like, tmp_path, capsys):
+    copy = shutil.copytree(mt50_like, tmp_path / "miscounted")
+    info_path = copy / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    info["total_frames"] = 5
+    info_path.write_text(json.dumps(info))
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(copy), "--out", str(out)], out, capsys, str(info_path),
+                   f"source dataset refused: total_frames 5 but {EPISODES * FRAMES} frames in data files")
+
+
+def test_an_ifobench_source_is_checked_against_its_own_checksums(mt50_like, tmp_path, capsys):
+    ours = tmp_path / "ours"
+    assert main(["datasets", "convert", "hub", str(mt50_like), "--out", str(ours), "--keep-actions"]) == 0
+    data = next((ours / "data").rglob("*.parquet"))
+    assert main(["datasets", "convert", "hub", str(ours), "--out", str(tmp_path / "again"),
+                 "--state-key", "observation.state"]) == 0
+    _flip_bytes(data, data.stat().st_size // 2)
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(ours), "--out", str(out), "--state-key", "observation.state"],
+                   out, capsys, str(data), "source dataset refused")
+
+
+@pytest.mark.parametrize("info, message", [
+    ([1, 2, 3], "must be a JSON object, got list"),
+    ({"codebase_version": "v3.0", "features": None}, "field 'features' must be an object, got NoneType"),
+    ({"codebase_version": "v3.0", "features": {"x": 3}}, "field 'features.x' must be an object"),
+])
+def test_an_info_json_of_the_wrong_shape_gets_one_line(mt50_like, tmp_path, capsys, info, message):
+    copy = shutil.copytree(mt50_like, tmp_path / "odd")
+    (copy / "meta" / "info.json").write_text(json.dumps(info))
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(copy), "--out", str(out)], out, capsys,
+                   str(copy / "meta" / "info.json"), message)
+    for command in ("verify", "info"):
+        assert main(["datasets", command, str(copy)]) != 0
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+
+
+def test_revision_with_a_local_copy_is_refused(mt50_like, tmp_path, capsys):
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "hub", str(mt50_like), "--out", str(out), "--revision", "v1"], out, capsys,
+                   str(mt50_like), "--revision selects a hub revision; this is a local copy")

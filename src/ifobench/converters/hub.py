@@ -11,7 +11,6 @@ them as videos, become LeRobot video features of the output.
 from __future__ import annotations
 
 import io
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import pyarrow.parquet as pq
 from tqdm import tqdm
 
 from ifobench.data.errors import DatasetError
+from ifobench.data.verify import check_source, load_info
 from ifobench.data.video_feature import read_frames, video_feature
 from ifobench.data.writer import DatasetWriter, Episode, state_features
 
@@ -46,6 +46,9 @@ class HubRecipe:
 def fetch(recipe: HubRecipe) -> Path:
     """A local copy of the dataset's metadata and data files: ``repo_id`` itself when it is a local directory."""
     if Path(recipe.repo_id).is_dir():
+        if recipe.revision is not None:
+            raise DatasetError(Path(recipe.repo_id), "--revision selects a hub revision; this is a local copy, "
+                               "which has none (leave --revision out)")
         return Path(recipe.repo_id)
     from huggingface_hub import snapshot_download
 
@@ -112,9 +115,10 @@ def convert_hub(recipe: HubRecipe, out: str | Path, progress: bool = True) -> Pa
     info_path = root / "meta" / "info.json"
     if not info_path.is_file():
         raise DatasetError(info_path, "missing: not a LeRobot dataset")
-    info = json.loads(info_path.read_text())
+    info = load_info(info_path)
     if info.get("codebase_version") != "v3.0":
         raise DatasetError(info_path, f"codebase_version {info.get('codebase_version')!r}; only LeRobot v3.0 is read")
+    check_source(root)
     state_dim = _feature(info, info_path, recipe.state_key)
     columns = {"observation.state": recipe.state_key}
     action_dim = None

@@ -23,6 +23,43 @@ def _load_json(path: Path) -> Any:
         raise DatasetError(path, f"not valid JSON ({e})") from None
 
 
+def load_info(path: Path) -> dict[str, Any]:
+    """``meta/info.json``, checked for the shape every reader relies on: an object whose ``features`` is an
+    object of features, each an object with a ``dtype`` string and a ``shape`` list."""
+    info = _load_json(path)
+    if not isinstance(info, dict):
+        raise DatasetError(path, f"must be a JSON object, got {type(info).__name__}")
+    features = info.get("features")
+    if not isinstance(features, dict):
+        raise DatasetError(path, f"field 'features' must be an object, got {type(features).__name__}")
+    for key, feature in features.items():
+        if not (isinstance(feature, dict) and isinstance(feature.get("dtype"), str) and isinstance(feature.get("shape"), list)):
+            raise DatasetError(path, f"field 'features.{key}' must be an object with a 'dtype' string and a 'shape' list")
+    for key in ("total_episodes", "total_frames", "fps"):
+        if key in info and not (isinstance(info[key], (int, float)) and not isinstance(info[key], bool)):
+            raise DatasetError(path, f"field '{key}' must be a number, got {info[key]!r}")
+    return info
+
+
+def check_source(root: str | Path) -> None:
+    """Refuse a dataset to be converted when it is not sound: the sha256 of every file when it carries ifobench's
+    provenance (``meta/ifobench.json``), and always its counts, episode index and frame index (``verify``'s
+    structure checks). One ``DatasetError`` naming the file and the first problem."""
+    root = Path(root)
+    problems = verify(root) if (root / provenance.PROVENANCE_PATH).exists() else _structure_problems(root)
+    if problems:
+        more = f" (and {len(problems) - 1} more problem(s); ifobench datasets verify lists them)" if len(problems) > 1 else ""
+        file, _, problem = problems[0].partition(": ")
+        raise DatasetError(Path(file), f"source dataset refused: {problem}{more}")
+
+
+def _structure_problems(root: Path) -> list[str]:
+    try:
+        return _check_structure(root)
+    except DatasetError as e:
+        return [str(e)]
+
+
 def _read_parquet(path: Path, columns: list[str] | None = None):
     try:
         return pq.read_table(path, columns=columns)
@@ -33,7 +70,7 @@ def _read_parquet(path: Path, columns: list[str] | None = None):
 def summary(root: str | Path) -> dict[str, Any]:
     """Episodes, frames, tasks, features and provenance of a dataset, for ``ifobench datasets info``."""
     root = Path(root)
-    info = _load_json(root / "meta" / "info.json")
+    info = load_info(root / "meta" / "info.json")
     tasks = _read_parquet(root / "meta" / "tasks.parquet").to_pandas()
     prov_path = root / provenance.PROVENANCE_PATH
     prov = _load_json(prov_path) if prov_path.exists() else None
@@ -66,16 +103,13 @@ def verify(root: str | Path) -> list[str]:
                 problems.append(f"{root / rel}: sha256 mismatch (file changed since it was written)")
     except DatasetError as e:
         problems.append(str(e))
-    try:
-        problems += _check_structure(root)
-    except DatasetError as e:
-        problems.append(str(e))
+    problems += _structure_problems(root)
     return list(dict.fromkeys(problems))
 
 
 def _check_structure(root: Path) -> list[str]:
     info_path = root / "meta" / "info.json"
-    info = _load_json(info_path)
+    info = load_info(info_path)
     problems: list[str] = []
     if info.get("codebase_version") != "v3.0":
         problems.append(f"{info_path}: codebase_version {info.get('codebase_version')!r}, expected 'v3.0'")
