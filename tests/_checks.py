@@ -45,15 +45,20 @@ def assert_sound(root: Path, **kwargs):
 
 
 def assert_refused(argv: list[str], out: Path, capsys, *fragments: str) -> str:
-    """The command exits non-zero with one error line naming the problem, and writes nothing."""
+    """The command exits non-zero with one error line naming the problem, no traceback, and leaves no new file or
+    folder anywhere under the output's parent."""
     capsys.readouterr()
+    before = set(out.parent.rglob("*")) if out.parent.is_dir() else set()
     assert main(argv) != 0
-    err = capsys.readouterr().err.strip().splitlines()[-1]  # progress bars may come before it
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err, err
+    err = err.splitlines()[-1]  # progress bars may come before it
     assert err.startswith("ifobench: error: "), err
     for fragment in fragments:
         assert fragment in err, err
     assert not out.exists()
-    assert not [p for p in out.parent.iterdir() if ".partial-" in p.name]
+    after = set(out.parent.rglob("*")) if out.parent.is_dir() else set()
+    assert after <= before, sorted(after - before)
     return err
 
 

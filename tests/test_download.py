@@ -68,7 +68,10 @@ def test_download_resumes_after_dropped_connection(archive, tmp_path, capsys):
         assert "tiny" in capsys.readouterr().out
         out = tmp_path / "tiny"
         argv = ["datasets", "download", "tiny", "--out", str(out), "--cards", str(folder)]
-        assert_refused(argv, out, capsys, f"{base}/tiny.tar.gz", "interrupted", "run the command again to resume")
+        assert main(argv) == 2 and not out.exists()
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert f"{base}/tiny.tar.gz" in err and "interrupted" in err and "run the command again to resume" in err
+        assert (tmp_path / ".tiny.download").is_dir()  # kept to resume from
         assert main(argv) == 0
     assert ranges == [f"bytes={len(data) // 2}-"]
     assert not (tmp_path / ".tiny.download").exists()

@@ -215,7 +215,7 @@ def test_killed_grid_resumes_without_losing_or_duplicating(tmp_path, cache):
     after = sorted(results.rglob("seed-*.json"))
     assert len(after) == 4
     assert all(p.read_bytes() == b for p, b in done_before.items())
-    assert not list(results.rglob("*.partial*"))
+    assert not list(results.rglob("*.partial*")) and not list(results.rglob(".*.lock"))
     assert wrong_permissions(results) == {}
     cells = {(json.loads(p.read_text())["task"], json.loads(p.read_text())["seed"]) for p in after}
     assert cells == {(t, s) for t in ("reach-v3", "drawer-close-v3") for s in (0, 1)}

@@ -26,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="ifobench", description="Datasets and a fixed benchmark for imitation learning from observation."
     )
     parser.add_argument("--version", action="version", version=f"ifobench {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback behind an error line")
     groups = parser.add_subparsers(dest="group", required=True, metavar="{" + ",".join(g.NAME for g in GROUPS) + "}")
     for group in GROUPS:
         group.register(groups)
@@ -45,6 +46,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except (DatasetError, UsageError, ValueError, FileNotFoundError, FileExistsError, BudgetExceeded) as e:
+        if args.debug:
+            raise
         print(f"ifobench: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

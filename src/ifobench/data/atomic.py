@@ -30,11 +30,36 @@ def _umask() -> int:
     return mask
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this id exists (on this machine)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(out: Path) -> None:
+    """Remove the ``.<name>.partial-<pid>-*`` siblings of ``out`` left by processes that no longer exist (a killed
+    conversion); those of live processes are theirs and stay."""
+    if not out.parent.is_dir():
+        return
+    for tmp in out.parent.glob(f".{out.name}.partial-*"):
+        pid = tmp.name[len(f".{out.name}.partial-"):].split("-", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not pid_alive(int(pid)):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
 def temporary_sibling(out: Path) -> Path:
     """A fresh temporary directory next to ``out`` (same file system, so the final rename is atomic), with the
-    permissions ``mkdir`` would give it (``mkdtemp`` alone makes it private to its owner)."""
+    permissions ``mkdir`` would give it (``mkdtemp`` alone makes it private to its owner). Its name carries this
+    process's id, so that a later run can tell a killed run's leftovers (``remove_stale_temporaries``) from a
+    running one's."""
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    remove_stale_temporaries(out)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-{os.getpid()}-", dir=out.parent))
     tmp.chmod(0o777 & ~_umask())
     return tmp
 

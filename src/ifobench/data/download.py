@@ -105,6 +105,10 @@ def card_for_recipe(recipe: dict[str, Any], directory: str | Path = CARDS_DIR) -
     return next((c for c in cards(directory).values() if c.kind == "recipe" and c.recipe == wanted), None)
 
 
+class DownloadInterrupted(DatasetError):
+    """The connection dropped: what arrived is kept, and the next run continues it."""
+
+
 def fetch_resumable(url: str, partial: Path, progress: bool = True) -> Path:
     """Download ``url`` into ``partial``, continuing from its current size with an HTTP Range request."""
     import urllib.error
@@ -135,7 +139,7 @@ def fetch_resumable(url: str, partial: Path, progress: bool = True) -> Path:
         raise DatasetError(url, f"HTTP {e.code} {e.reason}") from None
     except (urllib.error.URLError, HTTPException, OSError) as e:
         size = partial.stat().st_size if partial.exists() else 0
-        raise DatasetError(url, f"download interrupted after {size} bytes ({e}); run the command again to resume") from None
+        raise DownloadInterrupted(url, f"download interrupted after {size} bytes ({e}); run the command again to resume") from None
     return partial
 
 
@@ -227,7 +231,13 @@ def download(card: Card, out: str | Path, progress: bool = True) -> Path:
                               allow_patterns=list(card.files))
             shutil.rmtree(tmp / ".cache", ignore_errors=True)
 
-    _into_place(card, out, fill)
+    try:
+        _into_place(card, out, fill)
+    except DownloadInterrupted:
+        raise
+    except DatasetError:  # refused (a wrong checksum, an unsafe archive): nothing of it is kept to resume from
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     shutil.rmtree(staging, ignore_errors=True)
     return out
 

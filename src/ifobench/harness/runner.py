@@ -19,6 +19,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import json
+import os
 import shutil
 import time
 from collections.abc import Iterator
@@ -34,11 +35,12 @@ from ifobench.converters.scripted import ScriptedRecipe, convert_scripted
 from ifobench.data import load_demos
 from ifobench.data.atomic import give_default_modes, write_json_atomic
 from ifobench.data.download import card_for_recipe, check_files
+from ifobench.data.errors import DatasetError
 from ifobench.data.provenance import sha256_file
 from ifobench.envs import N_GOALS
-from ifobench.harness.health import cell_divergence, old_core
+from ifobench.harness.errors import BudgetExceeded, ProtocolError
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
-from ifobench.harness.errors import ProtocolError
+from ifobench.harness.health import cell_divergence, old_core
 from ifobench.harness.results import (
     REPO_ROOT, RESULTS_DIR, SCHEMA, VALIDATION_DIR, made_with, read_result, result_path, run_provenance,
 )
@@ -177,15 +179,33 @@ def work_dir(result_file: Path) -> Path:
 @contextmanager
 def file_lock(path: Path, wait: bool) -> Iterator[bool]:
     """Hold an exclusive ``flock`` on ``path`` for the block (the OS drops it when its holder exits or is killed);
-    with ``wait`` False, yields False at once, holding nothing, when another process has it."""
+    with ``wait`` False, yields False at once, holding nothing, when another process has it.
+
+    The holder removes the file when it leaves the block, so that nothing is left behind; a lock taken on a file
+    that its previous holder has just removed is no lock (another process may hold a new file at the path), so
+    the lock is retried on the file now there, or, without ``wait``, yields False."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
-        except BlockingIOError:
-            yield False
+    while True:
+        with open(path, "a") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            except BlockingIOError:
+                yield False
+                return
+            try:
+                current = os.stat(path).st_ino
+            except FileNotFoundError:
+                current = None
+            if current != os.fstat(handle.fileno()).st_ino:
+                if wait:
+                    continue
+                yield False
+                return
+            try:
+                yield True
+            finally:
+                path.unlink(missing_ok=True)
             return
-        yield True
 
 
 def cell_lock_file(result_file: Path) -> Path:
@@ -229,7 +249,14 @@ def run_cell(
         shutil.rmtree(workdir, ignore_errors=True)
     torch.manual_seed(seed)
     method = submission.make_method()
-    policy = method.train(demos, envs.make_env, suite.budget, seed, log)
+    try:
+        policy = method.train(demos, envs.make_env, suite.budget, seed, log)
+    except (ProtocolError, BudgetExceeded, DatasetError):
+        shutil.rmtree(workdir, ignore_errors=True)
+        raise
+    except Exception as e:  # the submission's own failure: one line naming it (the traceback with --debug)
+        shutil.rmtree(workdir, ignore_errors=True)
+        raise ProtocolError(f"submission '{submission.name}': train() raised {type(e).__name__}: {e}") from e
     train_time = log.train_seconds()
     bar.close()
     ref = save_policy(policy, workdir / "policy", submission)
@@ -304,8 +331,8 @@ def cell_status(submission: Submission, suite: Suite, task: str, seed: int, resu
     lock = cell_lock_file(path)
     running = ""
     if lock.is_file():
-        with file_lock(lock, wait=False) as free:
-            running = "" if free else "running, "
+        with file_lock(lock, wait=False) as free:  # a free lock file is a killed run's; taking it removes it
+            running = "stale lock of a killed run removed, " if free else "running, "
     saved = saved_state(work_dir(path) / "state", cell_key(submission, suite, task, seed))
     if saved is None:
         if record is None:
