@@ -385,3 +385,38 @@ def test_validation_goals_are_their_own_grid_and_never_enter_the_leaderboard(tmp
     assert main(["bench", "run", str(sub), "--suite", str(suite_file), "--goals", "validation",
                  "--results", str(REPO / "leaderboard" / "results")]) == 2
     assert "validation results never go into the leaderboard's leaderboard/results" in capsys.readouterr().err
+
+
+def test_the_training_env_is_a_proxy_that_leads_nowhere_near_the_simulator(tmp_path):
+    import gc
+    import pickle
+
+    from ifobench.envs import MetaWorldTask
+    from ifobench.harness.training_env import TrainingEnvs
+
+    envs = TrainingEnvs("reach-v3", goal_seed=0, budget=3, seed=7)
+    try:
+        env = envs.make_env()
+        assert env.unwrapped is env and not hasattr(env, "env")
+        with pytest.raises(TypeError, match="cannot be pickled"):
+            pickle.dumps(env)
+        seen, frontier = {id(env)}, [env]
+        for _ in range(4):  # everything reachable from the proxy, four references deep
+            frontier = [r for o in frontier for r in gc.get_referents(o) if id(r) not in seen and not seen.add(id(r))]
+            assert not any(type(r).__module__.startswith("metaworld") or isinstance(r, MetaWorldTask) for r in frontier)
+        with pytest.raises(ProtocolError, match="stepped after its episode ended .* call reset"):
+            env.step(np.zeros(4))
+        obs, info = env.reset()
+        # the same goal and observations as an in-process MetaWorldTask on the same goal generator
+        local = MetaWorldTask("reach-v3", 0)
+        expected, _ = local.reset(options={"goal": int(np.random.default_rng([7 * 1000 + 1, 0]).integers(50))})
+        assert np.array_equal(obs, expected) and info == {}
+        for _ in range(3):
+            obs, reward, terminated, truncated, info = env.step(np.full(4, 0.5))
+            assert np.array_equal(obs, local.step(np.full(4, 0.5))[0]) and reward == 0.0 and info == {}
+        assert envs.counter.used == 3
+        env._call.__self__._steps.send(("step", 0, np.zeros(4)))  # a raw request past the proxy is counted too
+        status, error = env._call.__self__._steps.recv()
+        assert status == "error" and isinstance(error, BudgetExceeded)
+    finally:
+        envs.close()

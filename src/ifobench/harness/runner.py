@@ -257,6 +257,8 @@ def run_cell(
     except Exception as e:  # the submission's own failure: one line naming it (the traceback with --debug)
         shutil.rmtree(workdir, ignore_errors=True)
         raise ProtocolError(f"submission '{submission.name}': train() raised {type(e).__name__}: {e}") from e
+    finally:
+        envs.close()
     train_time = log.train_seconds()
     bar.close()
     ref = save_policy(policy, workdir / "policy", submission)
