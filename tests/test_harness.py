@@ -95,6 +95,19 @@ class Walker:
 '''
 
 
+HUNTER = METHODS + '''
+import pyarrow.parquet as pq
+
+
+class Hunter:
+    """Opens the folder its demonstrations were given in and looks for any dataset there with an action column."""
+    def train(self, demos, make_env, budget, seed, log):
+        found = [str(f) for f in demos.root.parent.rglob("*.parquet") if "action" in pq.read_schema(f).names]
+        log(found=len(found))
+        return Policy()
+'''
+
+
 def _submission(folder: Path, track: str = "ifo", **hyper) -> Path:
     folder.mkdir(parents=True)
     (folder / "methods.py").write_text(METHODS)
@@ -154,6 +167,19 @@ def test_ifo_submission_gets_no_actions(tmp_path, cache):
         run_cell(sub, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
     oracle = load_submission(_submission(tmp_path / "oracle", track="oracle", want_actions=True))
     run_cell(oracle, load_suite(_suite(tmp_path)), "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+
+
+def test_an_ifo_cell_finds_no_dataset_with_actions_where_its_demos_are(tmp_path, cache):
+    suite = load_suite(_suite(tmp_path))
+    oracle = load_submission(_submission(tmp_path / "oracle", track="oracle"))
+    run_cell(oracle, suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)  # fills the oracle cache
+    folder = _submission(tmp_path / "hunter")
+    (folder / "methods.py").write_text(HUNTER)
+    toml = folder / "submission.toml"
+    toml.write_text(toml.read_text().replace("methods:Walker", "methods:Hunter"))
+    record = run_cell(load_submission(folder), suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=cache)
+    assert record["train_metrics"][-1]["found"] == 0
+    assert list((cache / "oracle").glob("reach-v3-*")) and list((cache / "ifo").glob("reach-v3-*"))
 
 
 def test_evaluation_is_deterministic_across_runs_and_workers(tmp_path):

@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import shutil
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -63,11 +64,12 @@ def demo_recipe(suite: Suite, task: str, with_actions: bool) -> ScriptedRecipe:
 
 
 def ensure_demos(recipe: ScriptedRecipe, cache: Path = DEMOS_CACHE) -> tuple[Path, str | None]:
-    """The dataset for ``recipe``, converted once and cached under a hash of the recipe, and the name of the
-    dataset card that publishes it, if one does: then every file must match the card's sha256, so a cell trains
-    on exactly the published demonstrations."""
+    """The dataset for ``recipe``, converted once and cached under a hash of the recipe (state-only datasets
+    under ``ifo/``, those with actions under ``oracle/``), and the name of the dataset card that publishes it, if
+    one does: then every file must match the card's sha256, so a cell trains on exactly the published
+    demonstrations."""
     key = hashlib.sha256(json.dumps(asdict(recipe), sort_keys=True).encode()).hexdigest()[:16]
-    out = cache / f"{'-'.join(recipe.tasks)}-{key}"
+    out = cache / ("oracle" if recipe.keep_actions else "ifo") / f"{'-'.join(recipe.tasks)}-{key}"
     with file_lock(out.with_name(f".{out.name}.lock"), wait=True):
         if not (out / "meta" / "ifobench.json").is_file():
             shutil.rmtree(out, ignore_errors=True)
@@ -236,7 +238,15 @@ def run_cell(
     """
     torch.set_num_threads(threads)
     dataset, card = ensure_demos(demo_recipe(suite, task, with_actions=submission.uses_actions), cache)
-    demos = load_demos(dataset, with_actions=submission.uses_actions)
+    with tempfile.TemporaryDirectory(prefix="ifobench-demos-") as private:
+        # the method's copy of its demonstrations, away from the cache, where no dataset with actions lies near it
+        given = Path(shutil.copytree(dataset, Path(private) / dataset.name))
+        return _run_cell(submission, suite, task, seed, workers, results_dir, dataset, given, card, threads, progress)
+
+
+def _run_cell(submission: Submission, suite: Suite, task: str, seed: int, workers: int, results_dir: Path,
+              dataset: Path, given: Path, card: str | None, threads: int, progress: bool) -> dict[str, Any]:
+    demos = load_demos(given, with_actions=submission.uses_actions)
     bar = tqdm(total=suite.budget, desc=f"  train {task} seed {seed}", unit="step", leave=False,
                disable=not progress or suite.budget == 0, miniters=500, mininterval=2.0)
     envs = TrainingEnvs(task, suite.demos.seed, suite.budget, seed, lambda used: bar.update(), submission.privileges)
