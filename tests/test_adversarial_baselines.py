@@ -118,7 +118,9 @@ def test_a_killed_cell_resumes_mid_training_and_matches_an_uninterrupted_run(tmp
                    "--cache", str(cache)], saved_1000_steps)
     assert not (results / "tiny-adversarial/gaifo/reach-v3/seed-0.json").exists()
     assert main(["bench", "status", str(folder), "--suite", str(suite_file), "--results", str(results)]) == 0
-    assert "seed 0: trained 1000/1500" in capsys.readouterr().out
+    assert "seed 0: stale lock of a killed run removed, trained 1000/1500" in capsys.readouterr().out
+    assert main(["bench", "status", str(folder), "--suite", str(suite_file), "--results", str(results)]) == 0
+    assert "seed 0: trained 1000/1500" in capsys.readouterr().out  # the stale lock is gone
 
     (resumed,) = run_grid(folder, str(suite_file), results_dir=results, cache=cache, progress=False)
     straight = run_cell(load_submission(folder), load_suite(suite_file), "reach-v3", 0,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ifobench.cli.types import non_negative, positive
+
 NAME = "bench"
 
 
@@ -14,10 +16,10 @@ def register(groups: argparse._SubParsersAction) -> None:
     run.add_argument("submissions", nargs="+", help="submission folder(s), e.g. baselines/bc; several run breadth "
                      "first (seed by seed, task by task, each submission in turn)")
     run.add_argument("--suite", required=True, help="suite name (benchmark/suites/<name>.toml) or path")
-    run.add_argument("--seeds", type=int, nargs="+", help="seeds to run (default: the suite's)")
+    run.add_argument("--seeds", type=non_negative, nargs="+", help="seeds to run (default: the suite's)")
     run.add_argument("--tasks", nargs="+", help="tasks to run (default: the suite's)")
-    run.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
-    run.add_argument("--threads", type=int, default=1, help="torch threads for training (default 1)")
+    run.add_argument("--workers", type=positive, default=1, help="evaluation worker processes")
+    run.add_argument("--threads", type=positive, default=1, help="torch threads for training (default 1)")
     run.add_argument("--cache", help="demonstration cache directory (default: cache/demos)")
     run.add_argument("--results", help="results directory (default: leaderboard/results; validation/results with "
                      "--goals validation)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from ifobench.cli.types import non_negative, positive
+
 NAME = "datasets"
 
 
@@ -16,8 +18,8 @@ def register(groups: argparse._SubParsersAction) -> None:
     sources = convert.add_subparsers(dest="source", required=True)
     scripted = sources.add_parser("scripted", help="roll out Meta-World's scripted experts")
     scripted.add_argument("--tasks", required=True, help="mt10, mt50 or a comma list such as reach-v3,push-v3")
-    scripted.add_argument("--episodes", type=int, required=True, help="episodes per task (goal = episode %% 50)")
-    scripted.add_argument("--seed", type=int, default=0, help="demo goal seed (never the evaluation seed)")
+    scripted.add_argument("--episodes", type=positive, required=True, help="episodes per task (goal = episode %% 50)")
+    scripted.add_argument("--seed", type=non_negative, default=0, help="demo goal seed (never the evaluation seed)")
     scripted.add_argument("--out", required=True, help="new or empty output directory")
     scripted.add_argument("--keep-actions", action="store_true", help="also write the expert's actions (oracle track)")
     scripted.add_argument("--keep-rewards", action="store_true", help="also write Meta-World's reward as next.reward")
@@ -26,7 +28,7 @@ def register(groups: argparse._SubParsersAction) -> None:
         "--only-success", action=argparse.BooleanOptionalAction, default=True,
         help="drop (and count) episodes in which the expert never succeeds",
     )
-    scripted.add_argument("--workers", type=int, default=1, help="parallel rollout processes")
+    scripted.add_argument("--workers", type=positive, default=1, help="parallel rollout processes")
     scripted.set_defaults(func=_convert_scripted)
 
     video = sources.add_parser("video", help="track fiducial markers in videos seen by a calibrated camera")
@@ -56,8 +58,8 @@ def register(groups: argparse._SubParsersAction) -> None:
     calibrate = commands.add_parser("calibrate", help="camera intrinsics and distortion from images of a checkerboard or ChArUco board")
     calibrate.add_argument("images", nargs="+", metavar="IMAGE", help="photos of the board in varied poses, all at the video's resolution")
     calibrate.add_argument("--board", choices=("checkerboard", "charuco"), default="checkerboard", help="board type (default: checkerboard)")
-    calibrate.add_argument("--rows", type=int, required=True, help="squares along the board's height (not inner corners)")
-    calibrate.add_argument("--cols", type=int, required=True, help="squares along the board's width (not inner corners)")
+    calibrate.add_argument("--rows", type=positive, required=True, help="squares along the board's height (not inner corners)")
+    calibrate.add_argument("--cols", type=positive, required=True, help="squares along the board's width (not inner corners)")
     calibrate.add_argument("--square", type=float, required=True, help="side of one square in metres")
     calibrate.add_argument("--marker", type=float, help="ChArUco: side of one marker in metres")
     calibrate.add_argument("--dictionary", default="DICT_4X4_50", help="ChArUco: marker dictionary (default: DICT_4X4_50)")
@@ -77,7 +79,7 @@ def register(groups: argparse._SubParsersAction) -> None:
     build = commands.add_parser("build", help="rebuild a recipe card's dataset here and check every file's sha256 against the card")
     build.add_argument("name", metavar="NAME", help="a recipe card's name from `ifobench datasets list`")
     build.add_argument("--out", help="new or empty output directory (default: downloads/NAME)")
-    build.add_argument("--workers", type=int, default=1, help="parallel rollout processes (the files are the same)")
+    build.add_argument("--workers", type=positive, default=1, help="parallel rollout processes (the files are the same)")
     build.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
     build.set_defaults(func=_build)
 

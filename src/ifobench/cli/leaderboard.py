@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ifobench.cli.types import positive
+
 NAME = "leaderboard"
 
 
@@ -20,12 +22,12 @@ def register(groups: argparse._SubParsersAction) -> None:
     verify.add_argument("result", help="a result JSON under leaderboard/results")
     verify.add_argument("--retrain", action="store_true", help="retrain from the recorded config instead of re-evaluating the saved policy")
     verify.add_argument("--tolerance", type=float, default=0.1, help="allowed |success-rate difference| when retraining")
-    verify.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    verify.add_argument("--workers", type=positive, default=1, help="evaluation worker processes")
     verify.add_argument("--baselines", help="the only folder whose submissions a result may name (default: baselines/)")
     verify.set_defaults(func=_verify)
     reevaluate = commands.add_parser("reevaluate", help="evaluate result cells' saved policies again with this harness and record it")
     reevaluate.add_argument("results", nargs="+", help="result JSONs under leaderboard/results")
-    reevaluate.add_argument("--workers", type=int, default=1, help="evaluation worker processes")
+    reevaluate.add_argument("--workers", type=positive, default=1, help="evaluation worker processes")
     reevaluate.add_argument("--baselines", help="the only folder whose submissions a result may name (default: baselines/)")
     reevaluate.set_defaults(func=_reevaluate)
 

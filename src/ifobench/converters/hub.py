@@ -50,13 +50,21 @@ def fetch(recipe: HubRecipe) -> Path:
             raise DatasetError(Path(recipe.repo_id), "--revision selects a hub revision; this is a local copy, "
                                "which has none (leave --revision out)")
         return Path(recipe.repo_id)
-    from huggingface_hub import snapshot_download
+    from huggingface_hub import constants, snapshot_download
+    from huggingface_hub.errors import LocalEntryNotFoundError, RepositoryNotFoundError, RevisionNotFoundError
 
-    return Path(snapshot_download(
-        recipe.repo_id, repo_type="dataset", revision=recipe.revision,
-        allow_patterns=ALLOW_PATTERNS + (VIDEO_PATTERNS if recipe.keep_images else []),
-        endpoint=recipe.endpoint, cache_dir=recipe.cache_dir,
-    ))
+    try:
+        return Path(snapshot_download(
+            recipe.repo_id, repo_type="dataset", revision=recipe.revision,
+            allow_patterns=ALLOW_PATTERNS + (VIDEO_PATTERNS if recipe.keep_images else []),
+            endpoint=recipe.endpoint, cache_dir=recipe.cache_dir,
+        ))
+    except LocalEntryNotFoundError:
+        where = "offline (HF_HUB_OFFLINE=1)" if constants.HF_HUB_OFFLINE else "the hub could not be reached"
+        raise DatasetError(recipe.repo_id, f"{where} and hub dataset {recipe.repo_id!r} is not in the local cache; "
+                           "give a local copy's folder instead, or go online") from None
+    except (RepositoryNotFoundError, RevisionNotFoundError) as e:
+        raise DatasetError(recipe.repo_id, f"no such hub dataset or revision ({type(e).__name__})") from None
 
 
 def _feature(info: dict, info_path: Path, key: str, dims: int | None = None) -> int:

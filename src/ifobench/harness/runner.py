@@ -210,6 +210,23 @@ def file_lock(path: Path, wait: bool) -> Iterator[bool]:
             return
 
 
+def _prune_empty(folder: Path, root: Path) -> None:
+    """Remove ``folder`` and its parents up to (not including) ``root`` while they are empty: a cell that failed
+    leaves no folder it made."""
+    folder, root = folder.resolve(), Path(root).resolve()
+    while folder != root and folder.is_relative_to(root):
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        folder = folder.parent
+    if folder == root:
+        try:
+            root.rmdir()
+        except OSError:
+            pass
+
+
 def cell_lock_file(result_file: Path) -> Path:
     """The lock a process holds while it runs the cell: ``.seed-<n>.lock`` beside its result."""
     return result_file.with_name(f".{result_file.stem}.lock")
@@ -217,9 +234,17 @@ def cell_lock_file(result_file: Path) -> Path:
 
 def save_policy(policy, directory: Path, submission: Submission) -> PolicyRef:
     """Save a policy without pickle: only safetensors and JSON files are allowed; they get the umask's modes."""
+    missing = [m for m in ("act", "reset", "save") if not callable(getattr(policy, m, None))]
+    if missing or not callable(getattr(type(policy), "load", None)):
+        raise ProtocolError(f"submission '{submission.name}': train() returned {type(policy).__name__}, not a policy "
+                            "with act, reset, save and load")
     shutil.rmtree(directory, ignore_errors=True)
     directory.mkdir(parents=True)
-    policy.save(directory)
+    try:
+        policy.save(directory)
+    except Exception as e:
+        shutil.rmtree(directory, ignore_errors=True)
+        raise ProtocolError(f"submission '{submission.name}': save() raised {type(e).__name__}: {e}") from e
     give_default_modes(directory)
     bad = [p.name for p in directory.rglob("*") if p.is_file() and p.suffix not in CHECKPOINT_SUFFIXES]
     if bad:
@@ -396,11 +421,15 @@ def run_grid(
     for submission, task, seed in bar:
         bar.set_postfix_str(f"{submission.name} {task} seed {seed}")
         path = result_path(results_dir, suite.name, submission.name, task, seed)
-        with file_lock(cell_lock_file(path), wait=False) as mine:
-            if mine and not _done(path, suite, submission):  # another process may have finished it meanwhile
-                record = run_cell(submission, suite, task, seed, workers, results_dir, cache, threads, progress)
-                diverged = cell_divergence(record)
-                if diverged:
-                    tqdm.write(f"warning: {path}: the critic diverged ({diverged}); the leaderboard marks the cell")
-                records.append(record)
+        try:
+            with file_lock(cell_lock_file(path), wait=False) as mine:
+                if mine and not _done(path, suite, submission):  # another process may have finished it meanwhile
+                    record = run_cell(submission, suite, task, seed, workers, results_dir, cache, threads, progress)
+                    diverged = cell_divergence(record)
+                    if diverged:
+                        tqdm.write(f"warning: {path}: the critic diverged ({diverged}); the leaderboard marks the cell")
+                    records.append(record)
+        except BaseException:
+            _prune_empty(path.parent, results_dir)
+            raise
     return records

@@ -101,7 +101,7 @@ def import_submission_module(folder: Path, module_name: str):
     """Import ``folder/<module_name>.py`` under a name unique to the submission (idempotent)."""
     file = Path(folder) / f"{module_name.replace('.', '/')}.py"
     key = f"ifobench_submission.{Path(folder).resolve().name}.{module_name}"
-    if key in sys.modules:
+    if key in sys.modules and getattr(sys.modules[key], "__file__", None) == str(file):
         return sys.modules[key]
     if not file.is_file():
         raise ProtocolError(f"submission '{Path(folder).name}': field 'entry_point': {file} does not exist")
