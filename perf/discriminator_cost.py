@@ -1,4 +1,5 @@
-"""What a discriminator adds to each SAC step, per adversarial baseline, at two discriminator widths side by side.
+"""What a discriminator adds to each SAC step, per adversarial baseline, at two discriminator widths side by side;
+and what an energy reward adds (EBM-IfO, NDI: one forward pass per step, plus a one-off pre-training).
 
 For GAIL, GAIfO, AMP and AIRL (their ``submission.toml`` discriminator tables) this times, on one torch thread and
 a replay of random 39-d reach-v3-sized transitions: one SAC update (256x256, batch 256), one discriminator step
@@ -13,6 +14,7 @@ discriminator step + reward), 256x256 over the submission's width.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 import tomllib
 from collections.abc import Callable
@@ -23,6 +25,7 @@ import torch
 
 from ifobench.rl import SACConfig
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
+from ifobench.rl.energy import EnergyConfig, EnergyReward
 from ifobench.rl.replay import ReplayBuffer
 from ifobench.rl.sac import SACAgent
 
@@ -48,9 +51,10 @@ def main() -> None:
     generator = torch.Generator().manual_seed(0)
     expert = [{"obs": torch.randn(101, OBS), "act": torch.rand(100, ACT) * 2 - 1} for _ in range(25)]
     agent = SACAgent(OBS, ACT, SACConfig(), seed=0)
-    replay = ReplayBuffer(10_000, OBS, ACT, {})
+    replay = ReplayBuffer(10_000, OBS, ACT, {"behaviour_log_prob": 1})  # AIRL's policy density of the acting policy
     for step in range(5000):
-        replay.add(rng.normal(size=OBS), rng.uniform(-1, 1, ACT), rng.normal(size=OBS), False)
+        replay.add(rng.normal(size=OBS), rng.uniform(-1, 1, ACT), rng.normal(size=OBS), False,
+                   behaviour_log_prob=float(rng.normal()))
         if step % 500 == 499:
             replay.end_episode()
     batch = replay.sample(BATCH, generator)
@@ -77,6 +81,17 @@ def main() -> None:
             label = "x".join(map(str, hidden))
             ratio = f"   {steps[(256, 256)] / steps[hidden]:.2f}x" if hidden == own else ""
             print(f"{method:8s} {label:>9s} {update_ms:10.1f} {reward_ms:10.1f} {steps[hidden]:8.1f}{ratio}")
+    print(f"{'method':8s} {'width':>9s} {'reward ms':>10s} {'step / SAC update':>18s} {'pre-training s':>15s}")
+    for method in ("ebm-ifo", "ndi"):
+        table = tomllib.loads((BASELINES / method / "submission.toml").read_text())["hyperparameters"]["energy"]
+        config = EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+        model = EnergyReward(dataclasses.replace(config, steps=20), expert, OBS, ACT, seed=0)
+        pretrain_s = model.pretrain()["pretrain_seconds"] / 20 * config.steps
+        model.bind(agent, replay)
+        reward_ms = 1000 * float(np.median([seconds(lambda: model.reward(batch), args.repeats)
+                                            for _ in range(args.rounds)]))
+        print(f"{method:8s} {'x'.join(map(str, config.hidden)):>9s} {reward_ms:10.1f} "
+              f"{(sac_ms + reward_ms) / sac_ms:17.2f}x {pretrain_s:15.0f}")
 
 
 if __name__ == "__main__":

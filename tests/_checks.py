@@ -72,3 +72,17 @@ def kill_cli_when(argv: list[str], ready: Callable[[], bool], timeout: float = 2
     assert proc.poll() is None, proc.stderr.read()
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+
+
+def tiny_suite(name: str) -> str:
+    """A one-task, one-seed suite of 600 training steps and 3 evaluation goals, for running a method's cell fast."""
+    return f"""
+name = "{name}"
+version = 1
+description = "test suite"
+tasks = ["reach-v3"]
+seeds = [0]
+demos = {{source = "scripted", episodes = 2, seed = 0, action_noise = 0.0}}
+training = {{budget = 600}}
+evaluation = {{goal_seed = 2027, episodes = 3, horizon = 500, checkpoints = 1, checkpoint_episodes = 1}}
+"""

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from _checks import kill_cli_when, wrong_permissions
+from _checks import kill_cli_when, tiny_suite, wrong_permissions
 from ifobench.cli import main
 from ifobench.data.loader import Demos
 from ifobench.harness.errors import ProtocolError
@@ -28,16 +28,7 @@ from ifobench.rl.sac import SACPolicy
 REPO = Path(__file__).resolve().parents[1]
 METHODS = {"gail": "oracle", "gaifo": "ifo", "airl": "oracle", "amp": "ifo"}
 
-SUITE = """
-name = "tiny-adversarial"
-version = 1
-description = "test suite"
-tasks = ["reach-v3"]
-seeds = [0]
-demos = {source = "scripted", episodes = 2, seed = 0, action_noise = 0.0}
-training = {budget = 600}
-evaluation = {goal_seed = 2027, episodes = 3, horizon = 500, checkpoints = 1, checkpoint_episodes = 1}
-"""
+SUITE = tiny_suite("tiny-adversarial")
 
 SMALL = {
     "sac": {"hidden": [32, 32], "batch_size": 16, "learning_starts": 500, "buffer_size": 1000, "log_every": 200},

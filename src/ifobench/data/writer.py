@@ -10,6 +10,7 @@ is built in a temporary sibling directory and renamed into place by :meth:`Datas
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -157,9 +158,11 @@ class DatasetWriter:
         columns = [_arrow_column(frames[name], self.features[name]) for name in self.schema.names]
         self._writer.write_table(pa.Table.from_arrays(columns, schema=self.schema))
 
-        stats = compute_episode_stats(
-            {k: v.reshape(length, -1) if v.ndim > 1 else v for k, v in frames.items()}, self.features
-        )
+        with warnings.catch_warnings():  # LeRobot histograms the bool next.success; numpy warns of the cast
+            warnings.filterwarnings("ignore", message="Converting input from bool to", category=RuntimeWarning)
+            stats = compute_episode_stats(
+                {k: v.reshape(length, -1) if v.ndim > 1 else v for k, v in frames.items()}, self.features
+            )
         video_columns = {}
         for key, video in episode.videos.items():
             if video.shape != (length, *self.video_features[key]["shape"]):

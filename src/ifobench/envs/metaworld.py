@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import os
+import warnings
 import zlib
 from typing import Any
 
@@ -17,6 +18,8 @@ import gymnasium as gym
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Meta-World's scripted experts warn whenever a proportional command exceeds [-1, 1], which the env clips by design
+warnings.filterwarnings("ignore", message=r"Constant\(s\) may be too high", category=UserWarning)
 
 import metaworld  # noqa: E402
 from metaworld.env_dict import ALL_V3_ENVIRONMENTS, MT10_V3  # noqa: E402

@@ -1,9 +1,10 @@
-"""What every adversarial imitation baseline shares: demonstrations as expert trajectories, the harness's log as
-the SAC loop's log, and one ``train`` that runs the shared SAC on an :class:`AdversarialReward`.
+"""What every imitation baseline on the SAC core shares: demonstrations as expert trajectories, the harness's log
+as the SAC loop's log, and one ``train`` that runs the shared SAC on the method's reward.
 
-A method subclasses :class:`AdversarialImitation` and fixes only what its paper fixes (the discriminator's loss
-and features); everything else is a hyperparameter of ``submission.toml`` (tables ``sac`` and
-``discriminator``, overriding the fields of :class:`SACConfig` and :class:`DiscriminatorConfig`).
+An adversarial method subclasses :class:`AdversarialImitation` (an :class:`AdversarialReward`, trained against the
+policy during RL), an energy-based one :class:`EnergyImitation` (an :class:`EnergyReward`, trained on the expert
+before RL and frozen); each fixes only what its paper fixes (loss, features), and everything else is a
+hyperparameter of ``submission.toml`` (tables ``sac`` and ``discriminator`` or ``energy``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import torch
 
 from ifobench.data.loader import Demos
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig, Trajectory
+from ifobench.rl.energy import EnergyConfig, EnergyReward
 from ifobench.rl.sac import SACConfig, SACPolicy, train_sac
 
 
@@ -108,4 +110,36 @@ class AdversarialImitation:
         expert = expert_trajectories(demos, self.uses_actions)
         reward = AdversarialReward(self.discriminator_config, expert, obs_dim, act_dim, seed)
         checkpoint = getattr(log, "checkpoints", None)
+        return train_sac(env, reward, budget, seed, sac_config(self.sac), log=HarnessLog(log), checkpoint=checkpoint)
+
+
+@dataclass
+class EnergyImitation:
+    """Imitation with a fixed energy reward (``ifobench.rl.energy``) on the shared SAC core: the energy is
+    pre-trained on the expert's rows (no environment step; its wall-clock and steps go into the log), frozen, and
+    SAC maximises its reward."""
+
+    sac: dict[str, Any] = field(default_factory=dict)
+    """overrides of ``SACConfig`` fields"""
+    energy: dict[str, Any] = field(default_factory=dict)
+    """overrides of ``EnergyConfig`` fields other than those the method fixes"""
+
+    paper: ClassVar[dict[str, Any]] = {}
+    """``EnergyConfig`` fields fixed by the method (its features)"""
+    uses_actions: ClassVar[bool] = False
+    """whether the energy reads the expert's actions (oracle track)"""
+
+    def __post_init__(self) -> None:
+        sac_config(self.sac)
+        self.energy_config: EnergyConfig = config_from_table(EnergyConfig, self.energy, self.paper, "energy")
+
+    def train(self, demos: Demos, make_env: Callable[[], gym.Env], budget: int, seed: int, log: Any) -> SACPolicy:
+        env = make_env()
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        reward = EnergyReward(self.energy_config, expert_trajectories(demos, self.uses_actions), obs_dim, act_dim, seed)
+        checkpoint = getattr(log, "checkpoints", None)
+        if checkpoint is None or checkpoint.latest() is None:  # a resumed run loads the trained energy instead
+            metrics = reward.pretrain()
+            if log is not None:
+                log(**metrics)
         return train_sac(env, reward, budget, seed, sac_config(self.sac), log=HarnessLog(log), checkpoint=checkpoint)

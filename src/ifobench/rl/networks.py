@@ -28,11 +28,11 @@ def in_float64(module: nn.Module, *inputs: torch.Tensor) -> torch.Tensor | tuple
     return functional_call(module, state, tuple(x.double() for x in inputs))
 
 
-def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int) -> nn.Sequential:
-    """ReLU MLP ``in_dim -> hidden... -> out_dim``."""
+def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    """MLP ``in_dim -> hidden... -> out_dim`` with ``activation`` (ReLU) between layers."""
     layers: list[nn.Module] = []
     for h in hidden:
-        layers += [nn.Linear(in_dim, h), nn.ReLU()]
+        layers += [nn.Linear(in_dim, h), activation()]
         in_dim = h
     layers.append(nn.Linear(in_dim, out_dim))
     return nn.Sequential(*layers)
