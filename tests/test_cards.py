@@ -85,7 +85,7 @@ def test_a_cell_trains_on_the_published_demonstrations(tmp_path):
     submission, suite = load_submission(CARDS_DIR.parent / "baselines" / "random"), load_suite("smoke")
     record = run_cell(submission, suite, "reach-v3", 0, results_dir=tmp_path / "res", cache=tmp_path / "cache")
     assert record["dataset"]["card"] == SMOKE
-    (cached,) = [p for p in (tmp_path / "cache").iterdir() if p.is_dir()]
+    (cached,) = [p for p in (tmp_path / "cache" / "ifo").iterdir() if p.is_dir()]  # the random reference reads no actions
     stats = cached / "meta" / "stats.json"
     stats.write_text(stats.read_text().replace("[", "[ ", 1))
     with pytest.raises(DatasetError, match=rf"{SMOKE}.toml: file 'meta/stats.json'.*differ from the published ones"):

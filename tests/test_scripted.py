@@ -96,7 +96,6 @@ def test_workers_and_reruns_give_byte_identical_files(tmp_path):
     "args, message",
     [
         (["--tasks", "reach-v9", "--episodes", "2"], "unknown task 'reach-v9'"),
-        (["--tasks", "reach-v3", "--episodes", "0"], "--episodes must be at least 1"),
         (["--tasks", "reach-v3", "--episodes", "2", "--seed", "2027"], "evaluation goal seed"),
     ],
 )

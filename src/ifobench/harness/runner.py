@@ -413,6 +413,11 @@ def run_grid(
     if unknown:
         raise ProtocolError(f"{suite.path}: task(s) {', '.join(unknown)} are not in suite '{suite.name}'")
     cells = [(sub, t, s) for s in (seeds if seeds is not None else suite.seeds) for t in tasks for sub in submissions]
+    for sub, t, s in cells:  # a lock file nobody holds is a killed run's: taking it removes it
+        lock = cell_lock_file(result_path(results_dir, suite.name, sub.name, t, s))
+        if lock.is_file():
+            with file_lock(lock, wait=False):
+                pass
     todo = [(sub, t, s) for sub, t, s in cells
             if not _done(result_path(results_dir, suite.name, sub.name, t, s), suite, sub)]
     records = []
