@@ -30,12 +30,14 @@ def test_q_above_the_soft_return_bound_is_flagged_where_it_happens():
     assert critic_divergence(records, gamma=0.995) is None  # the bound doubles with 1/(1 - gamma)
 
 
-def test_a_td_error_of_many_reward_scales_is_flagged_and_warmup_is_not():
-    scale = 0.5 + 4 * math.log(2)
-    big = (10 * scale * 1.01) ** 2
-    assert "TD error" in critic_divergence([_record(5000, 10.0, critic_loss=big)])
-    assert critic_divergence([_record(5000, 10.0, critic_loss=(10 * scale * 0.99) ** 2)]) is None
-    assert critic_divergence([_record(1000, 10.0, critic_loss=1e6)]) is None
+def test_a_critic_loss_that_keeps_growing_is_flagged_and_a_single_spike_is_not():
+    steady = [_record(s, 10.0, critic_loss=0.1) for s in range(3000, 13_000, 1000)]
+    growing = [_record(s, 10.0, critic_loss=loss) for s, loss in zip(range(13_000, 17_000, 1000), (20, 30, 40, 50))]
+    message = critic_divergence(steady + growing)
+    assert message == "critic loss 40, over 100x its earlier median 0.1 for 3 records in a row, at 15000 env steps"
+    spike = [_record(13_000, 10.0, critic_loss=50.0), _record(14_000, 10.0, critic_loss=0.1)]
+    assert critic_divergence(steady + spike + steady[:3]) is None
+    assert critic_divergence([_record(s, 10.0, critic_loss=1e6) for s in (1000, 2000)]) is None  # warm-up
 
 
 def test_cells_without_sac_metrics_are_not_flagged():
@@ -45,7 +47,7 @@ def test_cells_without_sac_metrics_are_not_flagged():
 
 def test_the_committed_diverged_push_cell_is_flagged_and_its_neighbours_are_not():
     results = REPO / "leaderboard/results/cpu/gail/push-v3"
-    assert "TD error" in cell_divergence(json.loads((results / "seed-1.json").read_text()))
+    assert "critic loss 152, over 100x" in cell_divergence(json.loads((results / "seed-1.json").read_text()))
     assert cell_divergence(json.loads((results / "seed-2.json").read_text())) is None
 
 

@@ -309,8 +309,8 @@ def test_the_rl_ceiling_is_privileged_and_divides_every_learned_row_and_diverged
             path.write_text(json.dumps(record))
     diverged = results / "tiny/gaifo/reach-v3/seed-1.json"
     record = json.loads(diverged.read_text())
-    record["train_metrics"] = [{"env_steps": 5000, "actor_loss": -10.0, "alpha": 0.1, "entropy": -4.0,
-                                "critic_loss": 1e4, "reward": 0.5}]
+    record["train_metrics"] = [{"env_steps": 5000, "actor_loss": -399.6, "alpha": 0.1, "entropy": -4.0,
+                                "critic_loss": 0.1, "reward": 0.5}]  # soft Q 400 over (0.5 + 4 log 2) / 0.01
     diverged.write_text(json.dumps(record))
     readme = build(results, tmp_path / "README.md").read_text()
     ifo = _table(readme, "ifo")
@@ -320,7 +320,7 @@ def test_the_rl_ceiling_is_privileged_and_divides_every_learned_row_and_diverged
     ceiling = readme.split("### Against the RL ceiling (`sac-dense`)")[1].split("\n\n")[2].splitlines()
     assert ceiling[2] == "| `bc` | 0.70 | – |" and ceiling[3] == f"| `gaifo` | 0.60 | {0.3 / 0.8:.2f} |"
     assert ifo["gaifo"][-1] == "4/4, 1 diverged†, 1 on an older RL core‡"  # its provenance has no rl_core
-    assert "- `gaifo` `reach-v3` seed 1: TD error 100 is over 10x" in readme
+    assert "- `gaifo` `reach-v3` seed 1: soft Q 400 above the bound 327 the reward allows at 5000 env steps" in readme
     record["submission"]["track"], record["submission"]["privileges"] = "ifo", ["dense_reward"]
     diverged.write_text(json.dumps(record))
     with pytest.raises(ValueError, match="a privileged cell must be on the reference track, not 'ifo'"):

@@ -559,7 +559,8 @@ def render_diverged(table: SuiteTable) -> list[str]:
     return [
         f"### Diverged cells{DIVERGED_MARK}", "",
         "Their critic left the range the reward allows (`ifobench.harness.health`: the soft-return bound "
-        "(r_max + alpha_max |A| log 2) / (1 - gamma), or a TD error of over 10 one-step reward scales); their success "
+        "(r_max + alpha_max |A| log 2) / (1 - gamma), or a critic loss over 100x its earlier median for 3 records in "
+        "a row); their success "
         "says more about the RL core than about the method.", "",
         *(f"- `{c.submission}` `{c.task}` seed {c.seed}: {c.diverged}" for c in cells), "",
     ]

@@ -7,17 +7,23 @@ at most |A| log 2 (the uniform one's). Two signals, both read from every logged 
 
 - **Q scale**: the policy's soft Q, ``-actor_loss - alpha * entropy`` (the actor loss is
   ``E[alpha log pi - min Q]``), above that bound, with r_max the largest |mean batch reward| logged;
-- **TD error**: the root of the critic loss (``1/2 sum_i E[(Q_i - y)^2]`` over two critics, so about the mean
-  squared TD error) above ``TD_FACTOR`` times the one-step scale ``r_max + alpha_max |A| log 2``.
+- **TD error growth**: the critic loss (``1/2 sum_i E[(Q_i - y)^2]`` over two critics, the mean squared TD
+  error) above ``LOSS_GROWTH`` times the median of the cell's earlier records after warm-up, ``SUSTAINED`` records
+  in a row. A TD error is a one-step quantity: a fitted critic's stays near its own level, a diverging one's grows
+  with its Q values. A fixed multiple of the reward scale does not work as a threshold: the logged reward is a batch
+  mean, far below the largest reward (push-v3's dense reward: mean 0.005, largest 1.0), so it flags healthy
+  critics, and with the initial temperature in the scale it misses the divergence of push-v3 on RL core 1.
 
 Only metrics every SAC-based cell has logged since the first grid are used (``actor_loss``, ``alpha``, ``entropy``,
 ``critic_loss``, ``reward``), so committed cells are checked too. Cells without them (BC, references) are not SAC
-cells and are never flagged.
+cells and are never flagged. Checked on the committed grid: only GAIL's push-v3 seed 1 is flagged; the push-v3
+sanity run on RL core 2 is not.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Any
 
 RL_CORE_VERSION = 2
@@ -29,8 +35,12 @@ refuses it (the code that made it is at its recorded commit).
 2. an observation std floor of 1e-2 (``ifobench.rl.normalizer.STD_FLOOR``, issue 26).
 """
 ACT_DIM = 4
-TD_FACTOR = 10.0
-"""how many one-step reward scales of TD error count as diverged (a fitted critic's error is a fraction of one)"""
+LOSS_GROWTH = 100.0
+"""how many times its earlier median the critic loss may grow before the cell counts as diverged"""
+MIN_HISTORY = 5
+"""records after warm-up before the growth is judged"""
+SUSTAINED = 3
+"""records in a row the growth must last: a reward that changes its scale (AIRL's, early) gives single spikes"""
 WARMUP_STEPS = 2000
 """records up to this many env steps are skipped: the first update sees an untrained critic"""
 REQUIRED = ("actor_loss", "alpha", "entropy", "critic_loss", "reward")
@@ -61,16 +71,22 @@ def critic_divergence(train_metrics: list[dict[str, Any]], gamma: float = 0.99, 
         return None
     r_max = max(abs(m["reward"]) for m in records)
     alpha_max = max(init_alpha, *(m["alpha"] for m in records))
-    step_scale = r_max + alpha_max * ACT_DIM * math.log(2.0)
-    q_bound = step_scale / (1.0 - gamma)
+    q_bound = (r_max + alpha_max * ACT_DIM * math.log(2.0)) / (1.0 - gamma)
+    losses: list[float] = []
+    run = 0
     for m in records:
         if m.get("env_steps", 0) <= WARMUP_STEPS:
             continue
         q = -m["actor_loss"] - m["alpha"] * m["entropy"]
         if q > q_bound:
             return f"soft Q {q:.3g} above the bound {q_bound:.3g} the reward allows at {m['env_steps']} env steps"
-        td = math.sqrt(max(m["critic_loss"], 0.0))
-        if td > TD_FACTOR * step_scale:
-            return (f"TD error {td:.3g} is over {TD_FACTOR:g}x the one-step reward scale {step_scale:.3g} "
-                    f"at {m['env_steps']} env steps")
+        if len(losses) >= MIN_HISTORY:
+            median = statistics.median(losses)
+            run = run + 1 if m["critic_loss"] > LOSS_GROWTH * median else 0
+            if run == SUSTAINED:
+                return (f"critic loss {m['critic_loss']:.3g}, over {LOSS_GROWTH:g}x its earlier median {median:.3g} "
+                        f"for {SUSTAINED} records in a row, at {m['env_steps']} env steps")
+            if run:
+                continue  # a growing loss does not raise its own baseline
+        losses.append(m["critic_loss"])
     return None
