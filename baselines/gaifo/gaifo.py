@@ -8,8 +8,9 @@ review Section 4.2, labels swapped so that larger means more expert-like):
     reward r(s, s') = -log(1 - D(s, s')) = softplus(logit)
 
 The paper optimises the policy with TRPO on fresh on-policy rollouts; here, as for every baseline, the policy is
-the shared off-policy SAC, and D is trained on replayed policy transitions, with a gradient penalty on
-expert/policy interpolates that the paper does not have.
+the shared off-policy SAC, and D is trained on policy transitions drawn uniformly from the whole replay, with a
+gradient penalty the paper does not have: zero-centred, w/2 E|grad_z D|^2 with w = 10, on expert/policy
+interpolates in expert-standardised input (not DAC's one-centred penalty on raw input; see ``baselines/gail``).
 """
 
 from __future__ import annotations
