@@ -5,6 +5,8 @@ bitwise, forward and backward, each seed's slice of one batched product over S s
 product computed for that seed alone:
 - ``baddbmm`` over S*2 critic members against ``baddbmm`` over the seed's own 2 (what the critic does today);
 - ``baddbmm`` over S actors against ``baddbmm`` over 1, and against ``F.linear`` (what the actor does today).
+- the per-seed reductions of the losses: ``mean`` over the batch of rows ``[S, B]`` (and ``[S, 2, B]``) against the
+  seed's own ``[B]`` (``[2, B]``), and their gradients.
 A False means batching would change that seed's training.
 """
 
@@ -51,5 +53,24 @@ def main() -> None:
                       f"per-seed slices bit-identical (forward and backward): {same}{linear}")
 
 
+def reductions() -> None:
+    torch.manual_seed(1)
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        for shape in ((3, 256), (3, 2, 256), (2, 256), (3, 256, 4)):
+            x = torch.randn(shape, requires_grad=True)
+            together = x.square().mean(-1)
+            (grad,) = torch.autograd.grad(together.sum(), x)
+            same = True
+            for s in range(shape[0]):
+                xs = x[s].detach().clone().requires_grad_(True)
+                alone = xs.square().mean(-1)
+                (grad_s,) = torch.autograd.grad(alone.sum(), xs)
+                same &= torch.equal(together[s], alone) and torch.equal(grad[s], grad_s)
+            print(f"threads {threads}  mean over the last dim of {list(shape)}: per-seed rows bit-identical (value and "
+                  f"gradient): {same}")
+
+
 if __name__ == "__main__":
+    reductions()
     main()
