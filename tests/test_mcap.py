@@ -248,4 +248,14 @@ def test_bad_logs_are_refused(tmp_path, capsys):
                    out, capsys, str(log), "unknown topic '/arm/joints'")
     unknown_field = str(write_config(tmp_path / "f.toml", pose_field="pose.target."))
     assert_refused(["datasets", "convert", "mcap", str(log), "--config", unknown_field, "--out", str(out)],
-                   out, capsys, str(log), "no field 'pose.target.position'")
+                   out, capsys, str(log), "no field 'pose.target.position'", "fields under 'pose': position, orientation")
+
+
+def test_a_field_of_strings_is_named_as_not_numeric(tmp_path, capsys):
+    log = write_ros2(tmp_path / "log.mcap")
+    config = tmp_path / "names.toml"
+    config.write_text(write_config(tmp_path / "c.toml").read_text().replace('field = "position"\nsize = 3',
+                                                                           'field = "name"\nsize = 3', 1))
+    out = tmp_path / "ds"
+    assert_refused(["datasets", "convert", "mcap", str(log), "--config", str(config), "--out", str(out)],
+                   out, capsys, str(log), "topic '/joint_states' field 'name': is a list of str, not of numbers")

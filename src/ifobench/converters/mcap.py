@@ -108,11 +108,29 @@ def _numbers(value: Any) -> list[float]:
     if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
         return [float(value)]
     if isinstance(value, (list, tuple, np.ndarray)) or type(value).__name__.startswith("Repeated"):
+        kinds = sorted({type(v).__name__ for v in value if not isinstance(v, (int, float, np.number)) or isinstance(v, bool)})
+        if kinds:
+            raise TypeError(f"is a list of {', '.join(kinds)}, not of numbers")
         return [float(v) for v in value]
     names = [n for n in VECTOR_FIELDS if _has(value, n)]
     if len(names) >= 3:
         return [float(_member(value, n)) for n in names]
     raise TypeError(f"{type(value).__name__} is not a number, a list of numbers or an x/y/z(/w) message")
+
+
+def _fields_near(message: Any, path: str) -> str:
+    """The fields where ``path`` stops resolving: ``top-level fields: ...`` or ``fields under 'pose': ...``."""
+    parts, found = path.split("."), []
+    for part in parts[:-1]:
+        if not _has(message, part):
+            break
+        message = _member(message, part)
+        found.append(part)
+    where = f"fields under {'.'.join(found)!r}" if found else "top-level fields"
+    try:
+        return f"{where}: {_fields_of(message)}"
+    except TypeError:
+        return f"{'.'.join(found)!r} is a {type(message).__name__}, which has no fields"
 
 
 def _fields_of(message: Any) -> str:
@@ -183,7 +201,7 @@ def _slot_value(path: Path, slot: TopicField, decoded: Any) -> list[float]:
         values = field_value(decoded, slot.field)
     except (KeyError, AttributeError):
         raise DatasetError(path, f"topic {slot.topic!r} has no field {slot.field!r} "
-                                 f"(top-level fields: {_fields_of(decoded)})") from None
+                                 f"({_fields_near(decoded, slot.field)})") from None
     except TypeError as e:
         raise DatasetError(path, f"topic {slot.topic!r} field {slot.field!r}: {e}") from None
     if len(values) != slot.size:
