@@ -259,3 +259,19 @@ def test_a_field_of_strings_is_named_as_not_numeric(tmp_path, capsys):
     out = tmp_path / "ds"
     assert_refused(["datasets", "convert", "mcap", str(log), "--config", str(config), "--out", str(out)],
                    out, capsys, str(log), "topic '/joint_states' field 'name': is a list of str, not of numbers")
+
+
+def test_a_rosbag2_folder_is_read_through_its_metadata(tmp_path, capsys):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    write_json(bag / "bag_0.mcap")
+    (bag / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n"
+        "  relative_file_paths:\n    - bag_0.mcap\n")
+    config = str(write_config(tmp_path / "c.toml"))
+    out = tmp_path / "ds"
+    assert main(["datasets", "convert", "mcap", str(bag), "--config", config, "--out", str(out)]) == 0
+    assert_states(out)
+    (bag / "metadata.yaml").write_text((bag / "metadata.yaml").read_text().replace("bag_0", "bag_1"))
+    assert_refused(["datasets", "convert", "mcap", str(bag), "--config", config, "--out", str(tmp_path / "ds2")],
+                   tmp_path / "ds2", capsys, "metadata.yaml: lists bag_1.mcap, which is not in")

@@ -38,7 +38,7 @@ def register(groups: argparse._SubParsersAction) -> None:
     video.set_defaults(func=_convert_video)
 
     mcap = sources.add_parser("mcap", help="map topics and fields of MCAP robot logs (JSON, ROS 2, protobuf) to states")
-    mcap.add_argument("files", nargs="+", metavar="FILE", help="MCAP files; each is one episode unless the config names an episode_topic")
+    mcap.add_argument("files", nargs="+", metavar="FILE", help="MCAP files or rosbag2 folders (metadata.yaml); each file is one episode unless the config names an episode_topic")
     mcap.add_argument("--config", required=True, help="TOML: topics/fields -> state slots, fps, gap handling, episode_topic")
     mcap.add_argument("--out", required=True, help="new or empty output directory")
     mcap.set_defaults(func=_convert_mcap)

@@ -243,12 +243,36 @@ def _episodes(log: Log, config: McapConfig) -> list[list[Stream]]:
     return episodes
 
 
-def convert_mcap(files: list[str | Path], config: McapConfig, out: str | Path, progress: bool = True) -> Path:
-    """Read the configured topics from ``files`` and write the state-only dataset to ``out`` (atomically)."""
-    files = [Path(f) for f in files]
+def log_files(path: Path) -> list[Path]:
+    """The MCAP files of one input: the file itself, or the files a rosbag2 folder's ``metadata.yaml`` lists (what
+    ``ros2 bag record`` writes), in its order."""
+    if path.is_file():
+        return [path]
+    metadata = path / "metadata.yaml"
+    if not path.is_dir():
+        raise DatasetError(path, "MCAP file not found")
+    if not metadata.is_file():
+        raise DatasetError(path, "a folder, but not a rosbag2 bag: no metadata.yaml in it")
+    import yaml
+
+    try:
+        info = yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]
+        names = [str(n) for n in info["relative_file_paths"]]
+        storage = info.get("storage_identifier", "mcap")
+    except (yaml.YAMLError, KeyError, TypeError) as e:
+        raise DatasetError(metadata, f"not a rosbag2 metadata file ({type(e).__name__}: {e})") from None
+    if storage != "mcap":
+        raise DatasetError(metadata, f"storage_identifier {storage!r}: only MCAP bags are read (record with -s mcap)")
+    files = [path / name for name in names]
     for file in files:
         if not file.is_file():
-            raise DatasetError(file, "MCAP file not found")
+            raise DatasetError(metadata, f"lists {file.name}, which is not in {path}")
+    return files
+
+
+def convert_mcap(files: list[str | Path], config: McapConfig, out: str | Path, progress: bool = True) -> Path:
+    """Read the configured topics from ``files`` and write the state-only dataset to ``out`` (atomically)."""
+    files = [f for given in files for f in log_files(Path(given))]
     reports = []
     with DatasetWriter(out, fps=config.fps, features=state_features(config.state_dim)) as writer:
         for file in tqdm(files, desc="logs", unit="file", disable=not progress or len(files) < 2):
