@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -153,3 +154,35 @@ def test_bad_config_names_file_and_field(clean_video, tmp_path, capsys):
     out = tmp_path / "ds"
     assert_refused(["datasets", "convert", "video", str(clean_video), "--config", str(config), "--out", str(out)],
                    out, capsys, str(config), "field 'fps'")
+
+
+def _camera_files(folder: Path) -> dict[str, Path]:
+    """The test camera as plain JSON (K, D), OpenCV's FileStorage YAML, and ROS's camera_info YAML."""
+    import cv2
+
+    files = {"json": folder / "cam.json", "opencv": folder / "cam_cv.yaml", "ros": folder / "cam_ros.yaml"}
+    files["json"].write_text(json.dumps({"K": CAMERA_MATRIX.tolist(), "D": DISTORTION.tolist()}))
+    storage = cv2.FileStorage(str(files["opencv"]), cv2.FILE_STORAGE_WRITE)
+    storage.write("camera_matrix", CAMERA_MATRIX)
+    storage.write("distortion_coefficients", DISTORTION.reshape(1, -1))
+    storage.release()
+    files["ros"].write_text(
+        "image_width: 320\nimage_height: 240\ncamera_name: test\n"
+        f"camera_matrix:\n  rows: 3\n  cols: 3\n  data: {CAMERA_MATRIX.flatten().tolist()}\n"
+        f"distortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: {len(DISTORTION)}\n"
+        f"  data: {DISTORTION.tolist()}\n")
+    return files
+
+
+@pytest.mark.parametrize("kind", ["json", "opencv", "ros"])
+def test_a_camera_file_in_json_or_yaml_gives_the_same_camera(tmp_path, kind):
+    from ifobench.converters.video import VideoConfig
+
+    reference = VideoConfig.load(write_config(tmp_path / "inline.toml"))
+    inline = (tmp_path / "inline.toml").read_text()
+    table = inline[inline.index("[camera]"):inline.index("[world]")]
+    config = tmp_path / "named.toml"
+    config.write_text(f'camera = "{_camera_files(tmp_path)[kind].name}"\n' + inline.replace(table, ""))
+    loaded = VideoConfig.load(config)
+    assert np.allclose(loaded.camera_matrix, reference.camera_matrix)
+    assert np.allclose(loaded.distortion, reference.distortion)

@@ -105,10 +105,69 @@ class VideoConfig:
 
 
 def _camera_table(root: Table) -> Table:
-    """The ``[camera]`` table, or that of the calibration file named by ``camera = "camera.toml"``."""
-    if isinstance(root.get("camera", (dict, str)), str):
-        return read_toml(root.path.parent / root.data["camera"]).table("camera")
-    return root.table("camera")
+    """The ``[camera]`` table, or the camera of the file named by ``camera = "..."``: a calibration TOML written by
+    ``ifobench datasets calibrate``, a JSON file (``K`` or ``camera_matrix``, and ``D``, ``dist`` or
+    ``distortion``), or a YAML file, OpenCV's ``FileStorage`` (``camera_matrix``, ``distortion_coefficients``) or
+    ROS's ``camera_info`` (the same keys with ``data`` lists)."""
+    if not isinstance(root.get("camera", (dict, str)), str):
+        return root.table("camera")
+    path = root.path.parent / root.data["camera"]
+    if path.suffix == ".toml":
+        return read_toml(path).table("camera")
+    if not path.is_file():
+        raise DatasetError(path, "camera file not found")
+    return Table(path, "", _camera_file(path))
+
+
+def _matrix_values(value: object) -> object:
+    """A matrix given as nested lists, a flat list, or ROS's ``{rows, cols, data}``, as nested lists or flat."""
+    if isinstance(value, dict) and "data" in value:
+        return value["data"]
+    return value
+
+
+def _camera_file(path: Path) -> dict:
+    """``{"matrix": [[3x3]], "distortion": [...]}`` from a JSON or YAML camera file."""
+    import json
+
+    import cv2
+
+    if path.suffix == ".json":
+        try:
+            data = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise DatasetError(path, f"not valid JSON ({e})") from None
+        if not isinstance(data, dict):
+            raise DatasetError(path, "a camera file must be a JSON object")
+    elif path.suffix in (".yaml", ".yml"):
+        if path.read_text(errors="replace").startswith("%YAML"):  # OpenCV's FileStorage
+            storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+            data = {k: storage.getNode(k).mat() for k in ("camera_matrix", "distortion_coefficients")
+                    if not storage.getNode(k).empty()}
+            data = {k: v.tolist() for k, v in data.items() if v is not None}
+            storage.release()
+        else:
+            import yaml
+
+            try:
+                data = yaml.safe_load(path.read_text())
+            except yaml.YAMLError as e:
+                raise DatasetError(path, f"not valid YAML ({e})") from None
+        if not isinstance(data, dict):
+            raise DatasetError(path, "a camera file must be a YAML mapping")
+    else:
+        raise DatasetError(path, "a camera file is .toml, .json, .yaml or .yml")
+    matrix = next((data[k] for k in ("K", "camera_matrix", "matrix") if k in data), None)
+    if matrix is None:
+        raise DatasetError(path, "no camera matrix (K, camera_matrix or matrix)")
+    matrix = _matrix_values(matrix)
+    if isinstance(matrix, list) and len(matrix) == 9 and not any(isinstance(v, list) for v in matrix):
+        matrix = [matrix[0:3], matrix[3:6], matrix[6:9]]
+    distortion = next((data[k] for k in ("D", "dist", "distortion", "distortion_coefficients") if k in data), [0.0] * 5)
+    distortion = _matrix_values(distortion)
+    if isinstance(distortion, list) and distortion and isinstance(distortion[0], list):
+        distortion = [v for row in distortion for v in row]
+    return {"matrix": matrix, "distortion": distortion}
 
 
 @dataclass
