@@ -195,6 +195,8 @@ def test_each_encoding_round_trips(encoding, tmp_path, capsys):
     dataset = assert_sound(out)
     assert dataset.meta.total_frames == int(SECONDS * FPS) + 1 and dataset.meta.fps == FPS
     assert_states(out)
+    (source,) = json.loads((out / "meta/ifobench.json").read_text())["source"]["inputs"]
+    assert source["start_time_s"] == pytest.approx(START_NS * 1e-9) and source["episode_grid_offsets_s"] == [0.0]
 
 
 @pytest.mark.parametrize("encoding", list(WRITERS))

@@ -7,7 +7,10 @@ message with ``x, y, z`` (and ``w``) such as a ROS Point or Quaternion. Messages
 ``nanosec`` as in ROS 2's ``std_msgs/Header``, or ``seconds`` + ``nanos`` as in protobuf's Timestamp), which
 leaves out the transport's latency and jitter. They are resampled to the dataset's fps and split at long gaps
 (:mod:`ifobench.converters.resample`). Each file is one episode, unless an ``episode_topic`` is configured: then
-every message on it starts a new episode, at its ``log_time``.
+every message on it starts a new episode, at its ``log_time``. The provenance records, per file, the absolute
+time of its first sample (``start_time_s``, on the clock the slots use: log time or header stamps, seconds since
+the epoch) and where each episode's resampling grid starts after it (``episode_grid_offsets_s``), so that a frame
+can be traced back to the log.
 """
 
 from __future__ import annotations
@@ -279,7 +282,9 @@ def convert_mcap(files: list[str | Path], config: McapConfig, out: str | Path, p
             log = read_log(file, config, progress)
             if config.episode_topic is not None and not len(log.markers):
                 raise DatasetError(file, f"no message on episode_topic {config.episode_topic!r}")
-            report = {"file": file.name, "messages": log.messages, "episodes": 0, "gaps_s": [], "dropped": []}
+            start = min(float(stream.times[0]) for stream in log.streams)
+            report = {"file": file.name, "messages": log.messages, "episodes": 0, "gaps_s": [], "dropped": [],
+                      "start_time_s": start, "episode_grid_offsets_s": []}
             for streams in _episodes(log, config):
                 segments, gaps = resample(streams, config.fps, config.gaps.max_gap_s)
                 kept, part = config.gaps.apply(segments, gaps, config.fps)
@@ -291,6 +296,7 @@ def convert_mcap(files: list[str | Path], config: McapConfig, out: str | Path, p
                     states = segment.values.astype(np.float32)
                     writer.add_episode(Episode(task=config.task, frames={"observation.state": states, "next.success": success}))
                     report["episodes"] += 1
+                    report["episode_grid_offsets_s"].append(round(segment.start - start, 9))
             reports.append(report)
         if not writer.episode_rows:
             raise DatasetError(files[0], "no episode left after gap handling (see --config max_gap_s, min_episode_s)")

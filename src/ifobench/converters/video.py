@@ -371,7 +371,10 @@ def convert_video(videos: list[str | Path], config: VideoConfig, out: str | Path
                 writer.add_episode(Episode(task=config.task, frames={"observation.state": states, "next.success": success}, videos=videos_kept))
             detected = {m: len(p) for m, p in tracked.positions.items()}
             reports.append({"file": video.name, "frames": len(tracked.times), "detected": detected,
-                            "episodes": len(kept), **report})
+                            "episodes": len(kept), **report,
+                            # the video's own clock: 0 is its first frame; where each episode's grid starts on it
+                            "start_time_s": float(tracked.times[0]) if len(tracked.times) else 0.0,
+                            "episode_grid_offsets_s": [round(s.start - float(tracked.times[0]), 9) for s in kept]})
         if not writer.episode_rows:
             raise DatasetError(videos[0], "no episode left after gap handling (see --config max_gap_s, min_episode_s)")
         config_record = {**asdict(config), "marker_lengths": {str(k): v for k, v in config.marker_lengths.items()}}
