@@ -79,8 +79,10 @@ def mt50_like(tmp_path_factory) -> Path:
 def hub(mt50_like, monkeypatch, tmp_path):
     """A hub on 127.0.0.1 serving the fixture; yields (endpoint, list of file paths downloaded)."""
     import huggingface_hub.constants
+    import huggingface_hub.utils
 
     monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_OFFLINE", False)
+    huggingface_hub.utils.reset_sessions()  # a session made while offline (an earlier test) refuses every request
     requested: list[str] = []
     with serve(hub_handler(REPO_ID, mt50_like, requested)) as endpoint:
         yield endpoint, requested
