@@ -6,6 +6,7 @@ import json
 import os
 import platform
 import re
+import subprocess
 import textwrap
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from ifobench.cli import main
 from ifobench.data import DatasetError
 from ifobench.harness.errors import BudgetExceeded, ProtocolError
 from ifobench.harness.evaluate import PolicyRef, evaluate
-from ifobench.harness.results import run_provenance
+from ifobench.harness.results import CodeSnapshot, code_sha256, run_provenance
 from ifobench.harness.runner import cell_lock_file, file_lock, run_cell, run_grid, save_policy, thinned
 from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
@@ -67,6 +68,28 @@ def test_provenance_names_the_cpu_so_wall_clock_can_be_compared():
     assert machine.startswith(platform.machine()) and machine.endswith(f", {os.cpu_count()} CPUs")
     if Path("/proc/cpuinfo").is_file():
         assert len(machine) > len(f"{platform.machine()}, {os.cpu_count()} CPUs")
+
+
+def test_provenance_records_the_code_the_process_loaded_not_a_later_commit(tmp_path):
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", *args], cwd=tmp_path, check=True,
+                       capture_output=True)
+
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "core.py").write_text("SCALE = 1\n")
+    git("init", "-q")
+    git("add", "src")
+    git("commit", "-qm", "core")
+    loaded = CodeSnapshot.take(tmp_path)
+    assert loaded.provenance() == {"git_commit": loaded.git_commit, "git_dirty": False,
+                                   "code_sha256": code_sha256(tmp_path), "code_changed_since_start": False}
+    (tmp_path / "src" / "core.py").write_text("SCALE = 2\n")  # the tree changes under a running process
+    git("commit", "-qam", "a later commit")
+    later = loaded.provenance()
+    assert later["git_commit"] == loaded.git_commit != CodeSnapshot.take(tmp_path).git_commit
+    assert later["git_dirty"] and later["code_changed_since_start"]
+    (tmp_path / "src" / "core.py").write_text("SCALE = 1\n")
+    assert not loaded.provenance()["git_dirty"]
 
 
 def test_stepping_past_the_budget_fails(tmp_path, cache):

@@ -38,7 +38,7 @@ class Reproduction:
     summary: str
 
 
-def _load_record(path: Path) -> dict:
+def load_checked_result(path: Path) -> dict:
     """The result at ``path``, checked for consistency (``harness.check``) before anything of it is used."""
     try:
         record = json.loads(path.read_text())
@@ -80,7 +80,7 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
     """Re-evaluate (or retrain) the cell of ``result`` with the submission named in it, looked up in ``baselines``;
     it reproduces when every episode and every summary number the result shows come out the same."""
     path = Path(result)
-    record = _load_record(path)
+    record = load_checked_result(path)
     suite = _suite_of(record, path)
     submission = load_submission(submission_folder(record, path, Path(baselines)))
     recorded = record["evaluation"]
@@ -113,7 +113,7 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
 def reevaluate(result: str | Path, workers: int = 1, baselines: Path = BASELINES) -> str:
     """Evaluate the cell's saved policy again and write that evaluation, with its provenance, into the result."""
     path = Path(result)
-    record = _load_record(path)
+    record = load_checked_result(path)
     _suite_of(record, path)
     submission = load_submission(submission_folder(record, path, Path(baselines)))
     recorded = record["evaluation"]
