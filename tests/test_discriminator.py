@@ -13,6 +13,7 @@ from ifobench.rl.discriminator import (
     DiscriminatorConfig,
     Features,
     amp_reward,
+    bce_loss,
     gail_reward,
     gradient_penalty,
 )
@@ -198,6 +199,24 @@ def test_bce_reward_forms():
             rewards[form] = reward.reward(batch)
         torch.testing.assert_close(rewards[form], logit if form == "logit" else torch.nn.functional.softplus(logit))
     assert (rewards["logit"] < 0).any() and (rewards["gail"] > 0).all()
+
+
+def test_input_noise_is_gaussian_in_expert_stds_on_both_sides_and_rewards_stay_clean():
+    expert = gaussian_trajectories(1.0, 2, 20, seed=0)
+    batch = all_rows(filled_replay(gaussian_trajectories(-1.0, 2, 20, seed=1)))
+    config = DiscriminatorConfig(hidden=(8,), grad_penalty=0.0, input_noise=0.5)
+    reward = AdversarialReward(config, expert, OBS, ACT, seed=3)
+    draws = torch.Generator()
+    draws.set_state(reward.generator.get_state())
+    policy_x = reward.features.from_batch(batch)
+    expert_x = reward.expert[torch.randint(len(reward.expert), (len(policy_x),), generator=draws)]
+    noisy_expert = expert_x + 0.5 * reward.net.std * torch.randn(expert_x.shape, generator=draws)
+    noisy_policy = policy_x + 0.5 * reward.net.std * torch.randn(policy_x.shape, generator=draws)
+    with torch.no_grad():
+        expected = bce_loss(reward.net(noisy_expert), reward.net(noisy_policy))
+    assert reward.update(batch, 0)["disc_loss"] == pytest.approx(float(expected), rel=1e-6)
+    with torch.no_grad():
+        torch.testing.assert_close(reward.reward(batch), gail_reward(reward.net(policy_x)))
 
 
 def test_recent_rows_come_from_the_latest_window():

@@ -12,6 +12,7 @@ Convention: the discriminator's output ``D`` is the probability that a sample co
   never masked.)
 - AMP (Peng et al. 2021): least-squares loss  E_E[(D - 1)^2] + E_pi[(D + 1)^2]  on the raw output D;
   reward  max(0, 1 - 0.25 (D - 1)^2)  in [0, 1].
+- Input noise (optional): x + sigma * std_E * z, z ~ N(0, I), on both sides of every discriminator step.
 - Gradient penalty  w/2 E[(|grad D(x)| - c)^2]  on expert samples (AMP) or on expert/policy interpolates, c = 0
   (zero-centred) or 1 (one-centred, DAC), the gradient in expert-standardised or raw input units.
 """
@@ -74,6 +75,10 @@ class DiscriminatorConfig:
     """where the discriminator's policy samples come from: 0, the SAC batch (uniform over the whole replay); N > 0,
     as many rows drawn uniformly from the latest N transitions (recent behaviour only, as AMP's released code keeps
     a small buffer of recent policy samples)"""
+    input_noise: float = 0.0
+    """std of Gaussian noise added to every discriminator input (expert and policy) in discriminator steps, in
+    expert stds of each dimension (at least ``STD_FLOOR``); 0 disables it. A regulariser studied by Orsini et al.
+    2021 ("What Matters for Adversarial Imitation Learning?"); rewards are computed on clean inputs"""
     gamma: float = 0.99
     """AIRL's discount in f = g(s) + gamma h(s') - h(s)"""
     airl_reward: Literal["f_minus_log_pi", "f"] = "f_minus_log_pi"
@@ -236,6 +241,10 @@ class AdversarialReward:
         policy_x = self.features.from_batch(policy, self.replay)
         rows = torch.randint(len(self.expert), (len(policy_x),), generator=self.generator)
         expert_x = self.expert[rows]
+        if c.input_noise > 0:
+            scale = c.input_noise * self.net.input_scale
+            expert_x = expert_x + scale * torch.randn(expert_x.shape, generator=self.generator)
+            policy_x = policy_x + scale * torch.randn(policy_x.shape, generator=self.generator)
         expert_out, policy_out = self.net(expert_x), self.net(policy_x)
         if c.loss == "lsq":
             loss = lsq_loss(expert_out, policy_out)
