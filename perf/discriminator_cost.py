@@ -1,5 +1,6 @@
 """What a discriminator adds to each SAC step, per adversarial baseline, at two discriminator widths side by side;
-and what an energy reward adds (EBM-IfO, NDI: one forward pass per step, plus a one-off pre-training).
+what an energy reward adds (EBM-IfO, NDI: one forward pass per step, plus a one-off pre-training); and what
+DIFO's diffusion discriminator adds at the released code's size and at the submission's.
 
 For GAIL, GAIfO, AMP and AIRL (their ``submission.toml`` discriminator tables) this times, on one torch thread and
 a replay of random 39-d reach-v3-sized transitions: one SAC update (256x256, batch 256), one discriminator step
@@ -24,6 +25,7 @@ import numpy as np
 import torch
 
 from ifobench.rl import SACConfig
+from ifobench.rl.diffusion_discriminator import DIFOConfig, DiffusionDiscriminator
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
 from ifobench.rl.energy import EnergyConfig, EnergyReward
 from ifobench.rl.replay import ReplayBuffer
@@ -92,6 +94,40 @@ def main() -> None:
                                             for _ in range(args.rounds)]))
         print(f"{method:8s} {'x'.join(map(str, config.hidden)):>9s} {reward_ms:10.1f} "
               f"{(sac_ms + reward_ms) / sac_ms:17.2f}x {pretrain_s:15.0f}")
+    difo_cost(expert, agent, batch, reward, args)
+
+
+DIFO_SIZES = {
+    "released (FetchPush)": {"hidden": (256, 256, 256), "embedding": 256, "update_every": 1},
+    "released (door emb)": {"hidden": (256, 256, 256), "embedding": 128, "update_every": 1},
+    "half width": {"hidden": (128, 128, 128), "embedding": 128, "update_every": 1},
+}
+
+
+def difo_cost(expert: list[dict[str, torch.Tensor]], agent: SACAgent, batch: dict[str, torch.Tensor],
+              sac_reward: torch.Tensor, args: argparse.Namespace) -> None:
+    """DIFO's diffusion discriminator at the released code's size and scaled ones, with the submission's own
+    settings last: the cost per env step is the SAC update + one D step per ``update_every`` + the reward, each
+    timed in the same round as a SAC update so that the ratio holds under changing load."""
+    table = tomllib.loads((BASELINES / "difo" / "submission.toml").read_text())["hyperparameters"]["discriminator"]
+    own = DIFOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+    sizes = {**DIFO_SIZES, "submission.toml": {"hidden": own.hidden, "embedding": own.embedding,
+                                               "update_every": own.update_every}}
+    print(f"{'difo':22s} {'params':>9s} {'SAC ms':>7s} {'D step ms':>10s} {'reward ms':>10s} {'per env step ms':>16s} "
+          f"{'/ SAC update':>13s}")
+    for name, size in sizes.items():
+        model = DiffusionDiscriminator(dataclasses.replace(own, **size), expert, OBS, ACT, seed=0)
+        times = []
+        for _ in range(args.rounds):
+            sac_s = seconds(lambda: agent.update(batch, sac_reward), args.repeats)
+            update_s = seconds(lambda: model.update(batch, 0), args.repeats)
+            with torch.no_grad():  # as the SAC loop computes rewards
+                times.append((sac_s, update_s, seconds(lambda: model.reward(batch), args.repeats)))
+        sac_ms, update_ms, reward_ms = (1000 * float(np.median(t)) for t in zip(*times))
+        step_ms = sac_ms + update_ms / size["update_every"] + reward_ms
+        params = sum(p.numel() for p in model.net.parameters())
+        print(f"{name:22s} {params:9d} {sac_ms:7.1f} {update_ms:10.1f} {reward_ms:10.1f} {step_ms:16.1f} "
+              f"{step_ms / sac_ms:12.2f}x")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import torch
 
 from _checks import wrong_permissions
 from ifobench.rl import Batch, EnvReward, ReplayBuffer, SACConfig, SACPolicy, train_sac
+from ifobench.rl.diffusion_discriminator import DIFOConfig, DiffusionDiscriminator
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
 from ifobench.rl.goals import RandomGoalTask
 from ifobench.rl.normalizer import CLIP, STD_FLOOR, RunningNorm
@@ -130,11 +131,19 @@ def _discriminator_reward() -> AdversarialReward:
     return AdversarialReward(DiscriminatorConfig(features="ss", hidden=(16, 16)), expert, 2, 2, seed=3)
 
 
-def test_resume_restores_a_learned_reward_too(tmp_path: Path):
-    """A discriminator's weights, optimiser and generator are part of the checkpoint: resuming is bit-exact."""
-    train_sac(PointEnv(), _discriminator_reward(), 100, seed=4, config=TINY, checkpoint=tmp_path / "run")
-    resumed = train_sac(PointEnv(), _discriminator_reward(), 200, seed=4, config=TINY, checkpoint=tmp_path / "run")
-    straight = train_sac(PointEnv(), _discriminator_reward(), 200, seed=4, config=TINY)
+def _difo_reward() -> DiffusionDiscriminator:
+    expert = [{"obs": torch.linspace(0.6, 0.0, 21)[:, None].repeat(1, 2) * torch.tensor([1.0, -1.0])}]
+    config = DIFOConfig(hidden=(16, 16, 16), embedding=16, batch_size=16)
+    return DiffusionDiscriminator(config, expert, 2, 2, seed=3)
+
+
+@pytest.mark.parametrize("make_reward", [_discriminator_reward, _difo_reward])
+def test_resume_restores_a_learned_reward_too(tmp_path: Path, make_reward):
+    """A discriminator's weights, optimiser and generator (DIFO's: also its running min/max and noise draws) are
+    part of the checkpoint: resuming is bit-exact."""
+    train_sac(PointEnv(), make_reward(), 100, seed=4, config=TINY, checkpoint=tmp_path / "run")
+    resumed = train_sac(PointEnv(), make_reward(), 200, seed=4, config=TINY, checkpoint=tmp_path / "run")
+    straight = train_sac(PointEnv(), make_reward(), 200, seed=4, config=TINY)
     obs = np.random.default_rng(4).uniform(-1, 1, (9, 2))
     np.testing.assert_array_equal(resumed.act(obs), straight.act(obs))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]

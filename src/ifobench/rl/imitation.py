@@ -97,18 +97,20 @@ class AdversarialImitation:
     """``DiscriminatorConfig`` fields fixed by the method's paper (loss, features)"""
     uses_actions: ClassVar[bool] = False
     """whether the discriminator reads the expert's actions (oracle track)"""
+    config_class: ClassVar[type] = DiscriminatorConfig
+    reward_class: ClassVar[type] = AdversarialReward
+    """the discriminator (``config_class(**table)``, ``expert``, ``obs_dim``, ``act_dim``, ``seed``): an MLP
+    ``AdversarialReward``, or DIFO's ``DiffusionDiscriminator``"""
 
     def __post_init__(self) -> None:
         sac_config(self.sac)  # a bad key fails when the submission is built, not when training starts
-        self.discriminator_config: DiscriminatorConfig = config_from_table(
-            DiscriminatorConfig, self.discriminator, self.paper, "discriminator"
-        )
+        self.discriminator_config = config_from_table(self.config_class, self.discriminator, self.paper, "discriminator")
 
     def train(self, demos: Demos, make_env: Callable[[], gym.Env], budget: int, seed: int, log: Any) -> SACPolicy:
         env = make_env()
         obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
         expert = expert_trajectories(demos, self.uses_actions)
-        reward = AdversarialReward(self.discriminator_config, expert, obs_dim, act_dim, seed)
+        reward = self.reward_class(self.discriminator_config, expert, obs_dim, act_dim, seed)
         checkpoint = getattr(log, "checkpoints", None)
         return train_sac(env, reward, budget, seed, sac_config(self.sac), log=HarnessLog(log), checkpoint=checkpoint)
 
