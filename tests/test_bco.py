@@ -1,9 +1,12 @@
-"""BCO: the inverse dynamics model recovers a known dynamics, and BCO runs a cell on state-only demonstrations with
-every environment step it takes counted."""
+"""BCO: the inverse dynamics model recovers a known dynamics, BCO runs a cell on state-only demonstrations with
+every environment step it takes counted, and the analysis outside the method measures the saved inverse model's
+labels against the expert's true actions."""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import json
 from pathlib import Path
 
 import torch
@@ -12,9 +15,12 @@ from _checks import tiny_suite
 from ifobench.harness.runner import run_cell
 from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
-from ifobench.inverse_dynamics import InverseDynamics
+from ifobench.inverse_dynamics import FILES, InverseDynamics, action_error
 
 REPO = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("idm_quality", REPO / "perf" / "idm_quality.py")
+idm_quality = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(idm_quality)
 
 
 def test_inverse_dynamics_recovers_a_known_linear_dynamics():
@@ -27,8 +33,9 @@ def test_inverse_dynamics_recovers_a_known_linear_dynamics():
     torch.manual_seed(0)
     model = InverseDynamics(6, 3, (64, 64))
     model.fit(s[:5000], a[:5000], s_next[:5000], steps=3000, batch_size=256, lr=1e-3, generator=g)
-    error = (model.label(s[5000:], s_next[5000:]) - a[5000:]).square().mean().sqrt()
-    assert error < 0.05, error
+    error = action_error(model, s[5000:], a[5000:], s_next[5000:])
+    assert error["mse"] ** 0.5 < 0.05, error
+    assert max(error["mae_per_dim"]) < 0.05 and len(error["mse_per_dim"]) == 3
 
 
 def test_bco_runs_on_state_only_demonstrations_and_spends_exactly_its_budget(tmp_path):
@@ -44,3 +51,10 @@ def test_bco_runs_on_state_only_demonstrations_and_spends_exactly_its_budget(tmp
     assert [m["transitions"] for m in iterations] == [300, 450, 600]
     assert [m["env_steps"] for m in iterations] == [300, 450, 600]
     assert [p["env_steps"] for p in record["curve"]] == [600]
+    assert record["checkpoint"]["policy_class"] == "ifobench.policies:BCOPolicy"  # saved with its inverse model
+    assert set(record["checkpoint"]["files"]) == {"policy.json", "policy.safetensors", *FILES}
+    result = tmp_path / "res/tiny-bco/bco/reach-v3/seed-0.json"
+    entry = idm_quality.measure(result, cache=tmp_path / "cache")
+    assert entry["dataset"]["recipe"]["keep_actions"] is True and json.loads(result.read_text())["inverse_dynamics"] == entry
+    error = entry["expert_action_error"]
+    assert error["transitions"] == 2 * 499 and len(error["mae_per_dim"]) == 4 and error["mse"] > 0

@@ -1,9 +1,11 @@
-"""Diffusion Policy on LeRobot's DiffusionPolicy: its training windows, a cell on the oracle track, and an evaluation
-that is deterministic and survives saving and loading."""
+"""Diffusion Policy on LeRobot's DiffusionPolicy: its training windows and per-frame actions, a cell on the oracle
+track, an evaluation that is deterministic and survives saving and loading, and a result saved before the policy
+moved into the library still loading through the class it names."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,9 @@ import torch
 
 from _checks import tiny_suite
 from ifobench.data.loader import Demos
-from ifobench.harness.evaluate import run_group
+from ifobench.diffusion_policy import DiffusionHarnessPolicy, frame_actions, training_windows
+from ifobench.harness.check import policy_class
+from ifobench.harness.evaluate import PolicyRef, run_group
 from ifobench.harness.runner import run_cell
 from ifobench.harness.submission import import_submission_module, load_submission
 from ifobench.harness.suite import load_suite
@@ -32,11 +36,31 @@ def _demos(lengths: list[int]) -> Demos:
 
 def test_training_windows_follow_lerobots_delta_timestamps():
     """States t-1..t and actions t-1..t+2 (n_obs 2, horizon 4), clamped to the episode, padding flagged."""
-    obs_rows, act_rows, pads = dp.training_windows(_demos([3, 2]), n_obs=2, horizon=4)
+    obs_rows, act_rows, pads = training_windows(_demos([3, 2]), n_obs=2, horizon=4)
     assert obs_rows.tolist() == [[0, 0], [0, 1], [1, 2], [3, 3], [3, 4]]
     assert act_rows.tolist() == [[0, 0, 1, 2], [0, 1, 2, 2], [1, 2, 2, 2], [3, 3, 4, 4], [3, 4, 4, 4]]
     assert pads.tolist() == [[False, False, False, False], [False, False, False, True], [False, False, True, True],
                              [False, False, False, True], [False, False, True, True]]
+
+
+def test_frame_actions_repeat_the_last_transitions_action_at_each_episode_end():
+    """Episodes of 3, 1 and 2 frames have transitions 0->1, 1->2 and 4->5: frames 2 and 5 repeat the action before
+    them, the one-frame episode gets zeros."""
+    demos = _demos([3, 1, 2])
+    s, _ = demos.transitions()
+    labels = torch.tensor([[1.0], [2.0], [3.0]])
+    assert s[:, 0].tolist() == [0.0, 1.0, 4.0]
+    assert frame_actions(demos, labels)[:, 0].tolist() == [1.0, 2.0, 2.0, 0.0, 3.0, 3.0]
+
+
+def test_a_result_saved_before_the_move_loads_through_the_class_it_names():
+    """The committed validation cell names ``ifobench_submission.diffusion-policy.diffusion_policy:
+    DiffusionHarnessPolicy``; the submission module re-exports the library's class, whose files are unchanged."""
+    path = REPO / "validation/results/cpu/diffusion-policy/reach-v3/seed-0.json"
+    module, qualname = policy_class(json.loads(path.read_text()), path)
+    policy = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(FOLDER)).load()
+    assert type(policy) is DiffusionHarnessPolicy
+    assert policy.act(np.zeros((2, 39), np.float32)).shape == (2, 4)
 
 
 def test_diffusion_policy_runs_a_cell_and_evaluates_the_same_after_loading(tmp_path):
@@ -48,8 +72,9 @@ def test_diffusion_policy_runs_a_cell_and_evaluates_the_same_after_loading(tmp_p
                       cache=tmp_path / "cache")
     assert record["env_steps"] == 0 and record["train_metrics"][-1]["step"] == 19
     assert set(record["checkpoint"]["files"]) == {"policy.json", "policy.safetensors"}
-    policy = dp.DiffusionHarnessPolicy.load(tmp_path / "res/tiny-dp/diffusion-policy/reach-v3/seed-0.policy")
-    again = dp.DiffusionHarnessPolicy.load(tmp_path / "res/tiny-dp/diffusion-policy/reach-v3/seed-0.policy")
+    assert record["checkpoint"]["policy_class"] == "ifobench.diffusion_policy:DiffusionHarnessPolicy"
+    policy = DiffusionHarnessPolicy.load(tmp_path / "res/tiny-dp/diffusion-policy/reach-v3/seed-0.policy")
+    again = DiffusionHarnessPolicy.load(tmp_path / "res/tiny-dp/diffusion-policy/reach-v3/seed-0.policy")
     obs = np.random.default_rng(0).normal(size=(3, 39)).astype(np.float32)
     runs = []
     for p in (policy, again, policy):  # a reset starts the same sampling noise and empty queues again

@@ -1,5 +1,6 @@
-"""Small policy building blocks shared by submissions: a deterministic MLP policy saved as safetensors + JSON, and
-behaviour cloning into it (``bc``, and ``bco`` on inferred actions)."""
+"""Small policy building blocks shared by submissions: a deterministic MLP policy saved as safetensors + JSON,
+behaviour cloning into it (``bc``, and ``bco`` on inferred actions), and ``bco``'s policy saved with its inverse
+dynamics model."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from ifobench.inverse_dynamics import WithInverseDynamics
 from ifobench.rl.networks import in_float64, mlp
 
 
@@ -49,6 +51,12 @@ class MLPPolicy(nn.Module):
         policy = cls(**config)
         policy.load_state_dict(load_file(str(Path(directory) / "policy.safetensors")))
         return policy.eval()
+
+
+class BCOPolicy(WithInverseDynamics):
+    """``bco``'s MLP policy, saved with the inverse dynamics model that labelled its demonstrations."""
+
+    policy_class = MLPPolicy
 
 
 def behaviour_clone(states: torch.Tensor, actions: torch.Tensor, hidden: list[int], gradient_steps: int,
