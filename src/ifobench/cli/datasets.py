@@ -83,6 +83,15 @@ def register(groups: argparse._SubParsersAction) -> None:
     build.add_argument("--cards", help="folder of dataset cards (default: the repository's datasets/)")
     build.set_defaults(func=_build)
 
+    export = commands.add_parser(
+        "export-lerobot", help="write a dataset with actions in LeRobot's Meta-World layout, for lerobot-train",
+        description="observation.state becomes the 4-d hand and gripper, observation.environment_state the 39-d "
+                    "Meta-World observation (LeRobot's own Meta-World layout); other features are copied. The source "
+                    "is checked first and left as it is; the export carries its own provenance and sha256.")
+    export.add_argument("src", metavar="SRC", help="an ifobench dataset with an action column (convert --keep-actions)")
+    export.add_argument("--out", required=True, help="new or empty output directory")
+    export.set_defaults(func=_export_lerobot)
+
     info = commands.add_parser("info", help="episodes, frames, tasks, features and provenance of a dataset")
     info.add_argument("dir")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -151,6 +160,17 @@ def _convert_hub(args: argparse.Namespace) -> int:
                        args.keep_images, args.endpoint, args.cache_dir)
     check_output_dir(Path(args.out))
     _print_summary(convert_hub(recipe, args.out))
+    return 0
+
+
+def _export_lerobot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ifobench.converters.lerobot_layout import export_lerobot
+    from ifobench.data.atomic import check_output_dir
+
+    check_output_dir(Path(args.out))
+    _print_summary(export_lerobot(args.src, args.out))
     return 0
 
 
