@@ -98,8 +98,8 @@ def _write_results(root: Path) -> Path:
 def readme(tmp_path_factory) -> str:
     results = _write_results(tmp_path_factory.mktemp("results"))
     out = tmp_path_factory.mktemp("board") / "README.md"
-    assert build(results, out, plots=False) == out
-    assert [p.name for p in out.parent.iterdir()] == ["README.md"]  # no temporary file, no plots folder
+    assert build(results, out, plots=False, page=False) == out
+    assert [p.name for p in out.parent.iterdir()] == ["README.md"]  # no temporary file, no plots folder, no page
     return out.read_text()
 
 
@@ -461,3 +461,28 @@ def test_an_explained_row_links_to_its_measured_explanation(tmp_path):
     explanations.write_text(entry.format(name="gaifo") * 2)
     with pytest.raises(ProtocolError, match="submission 'gaifo' is explained twice"):
         build(results, tmp_path / "README.md", plots=False, explanations=explanations)
+
+
+def test_the_page_shows_the_markdowns_numbers_and_links_only_files_beside_it(tmp_path, readme):
+    import re
+
+    results = _write_results(tmp_path / "r")
+    board = tmp_path / "board"
+    build(results, board / "README.md")
+    page = (board / "index.html").read_text()
+    ifo_table = page.split("<h3>Track <code>ifo</code>")[1].split("</table>")[0]
+    rows = dict(re.findall(r'<tr><td data-sort="([^"]*)">(.*?)</tr>', ifo_table))
+    gaifo = re.findall(r'<td data-sort="([^"]*)">([^<]*)</td>', rows["gaifo"])
+    ifo = _table(readme, "ifo")["gaifo"]
+    assert [text for _, text in gaifo[4:6]] == ifo[:2]  # the per-task cells, after IQM, mean and the two ratios
+    assert gaifo[0] == ("0.5", ifo[2]) and gaifo[2] == ("0.4666666666666667", "0.47")  # sorted by the number
+    assert list(rows) == list(_table(readme, "ifo"))  # the ranking's order
+    oracle_table = page.split("<h3>Track <code>oracle</code>")[1].split("</table>")[0]
+    bc = oracle_table.split('<tr><td data-sort="bc">')[1].split("</tr>")[0]
+    assert bc.count('<td data-sort="">incomplete</td>') == 4  # an empty key sorts last
+    links = re.findall(r'(?:src|href)="([^"]*)"', page)
+    assert all(":" not in link or link == "data:," for link in links), links  # nothing from another host
+    assert [link for link in links if link.startswith("plots/")] == [f"plots/{p}" for p in PLOTS + ["tiny-metrics.png"]]
+    assert all((board / link).is_file() for link in links if link.startswith("plots/"))
+    assert "<h3>Rollout clips</h3>" in page and "ifobench leaderboard render" in page and "<video" not in page
+    assert build(results, board / "README.md", page=False) and (board / "index.html").read_text() == page

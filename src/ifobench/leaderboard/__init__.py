@@ -1,8 +1,9 @@
-"""The leaderboard: ``leaderboard/README.md``, built from the result JSONs the runner writes.
+"""The leaderboard: ``leaderboard/README.md`` and ``leaderboard/index.html``, built from the result JSONs the
+runner writes.
 
 The package is the data flow: ``cells`` loads and checks the result files and groups them into one table per suite,
-``stats`` computes every number once per suite, and each renderer (``markdown``, ``plots``) reads those computed
-tables.
+``stats`` computes every number once per suite, ``tables`` formats the tables once, and each renderer (``markdown``,
+``plots``, ``page``) reads those computed tables; ``clips`` renders rollout videos of saved policies for the page.
 """
 
 from __future__ import annotations
@@ -12,7 +13,10 @@ from pathlib import Path
 from ifobench.data.atomic import write_text_atomic
 from ifobench.harness.results import REPO_ROOT
 from ifobench.leaderboard.cells import load_cells, load_comparisons, load_explanations, make_suite
+from ifobench.leaderboard.clips import CLIPS_FOLDER, load_clips
 from ifobench.leaderboard.markdown import render
+from ifobench.leaderboard.page import PAGE
+from ifobench.leaderboard.page import render as render_page
 from ifobench.leaderboard.stats import (
     PROFILE_THRESHOLDS,
     aggregate,
@@ -36,9 +40,11 @@ PLOTS_FOLDER = "plots"
 """the folder beside the markdown that holds the plots"""
 
 __all__ = [
+    "CLIPS_FOLDER",
     "COMPARISONS",
     "EXPLANATIONS",
     "LEADERBOARD_README",
+    "PAGE",
     "PLOTS_FOLDER",
     "PROFILE_THRESHOLDS",
     "aggregate",
@@ -46,6 +52,7 @@ __all__ = [
     "half_success_step",
     "iqm",
     "load_cells",
+    "load_clips",
     "load_explanations",
     "make_suite",
     "normalised_auc",
@@ -65,12 +72,13 @@ def _label(results_dir: Path) -> str:
 
 
 def build(results_dir: Path, out: Path, baselines: Path | None = None, comparisons: Path | None = None,
-          plots: bool = True, explanations: Path | None = None) -> Path:
+          plots: bool = True, explanations: Path | None = None, page: bool = True) -> Path:
     """Read every result under ``results_dir`` and write the markdown leaderboard to ``out`` (atomically); with
     ``baselines``, every cell of a submission kept there must match its current ``submission.toml``; with
     ``comparisons``, a toml of ``[[comparison]]`` pairs, the paired comparisons are shown too; with ``plots``, the
     plots go to ``PLOTS_FOLDER`` beside ``out`` and the markdown embeds them; with ``explanations``, a toml of
-    ``[[explanation]]`` tables, the rows it explains link to their measured explanation."""
+    ``[[explanation]]`` tables, the rows it explains link to their measured explanation; with ``page``, the page
+    ``PAGE`` beside ``out`` shows the same tables, the plots and the clips in ``CLIPS_FOLDER`` beside it."""
     results_dir, out = Path(results_dir), Path(out)
     pairs = load_comparisons(comparisons) if comparisons is not None else []
     explained = load_explanations(explanations) if explanations is not None else {}
@@ -82,5 +90,9 @@ def build(results_dir: Path, out: Path, baselines: Path | None = None, compariso
         from ifobench.leaderboard.plots import render as render_plots
 
         written = render_plots(stats, out.parent / PLOTS_FOLDER)
-    write_text_atomic(out, render(stats, _label(results_dir), written, PLOTS_FOLDER, explained))
+    label = _label(results_dir)
+    write_text_atomic(out, render(stats, label, written, PLOTS_FOLDER, explained))
+    if page:
+        clips = load_clips(out.parent / CLIPS_FOLDER)
+        write_text_atomic(out.parent / PAGE, render_page(stats, label, written, PLOTS_FOLDER, clips, explained))
     return out

@@ -12,41 +12,26 @@ from collections.abc import Collection, Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from ifobench.harness.health import RL_CORE_VERSION
-from ifobench.leaderboard.cells import CEILING, EXPERT, REFERENCE, TRACKS, Explanation, TaskScore
-from ifobench.leaderboard.stats import (
-    BOOTSTRAP_REPS,
-    BOOTSTRAP_SEED,
-    Metrics,
-    RowStats,
-    SuiteStats,
-    cell_rates,
-    wilson_interval,
+from ifobench.leaderboard.cells import CEILING, EXPERT, REFERENCE, TRACKS, Explanation
+from ifobench.leaderboard.stats import BOOTSTRAP_REPS, BOOTSTRAP_SEED, SuiteStats, cell_rates
+from ifobench.leaderboard.tables import (
+    DIVERGED_MARK,
+    MISSING,
+    OLD_CORE_MARK,
+    Table,
+    interval,
+    submission_metrics_table,
+    task_entry,
+    task_metrics_table,
+    track_table,
 )
 
 if TYPE_CHECKING:
     from ifobench.leaderboard.plots import Plot
 
-DIVERGED_MARK = "†"
-OLD_CORE_MARK = "‡"
-MISSING = "–"
-
-
-def _interval(point: float, lo: float, hi: float) -> str:
-    return f"{point:.2f} [{lo:.2f}, {hi:.2f}]"
-
 
 def _signed_interval(point: float, lo: float, hi: float) -> str:
     return f"{point:+.2f} [{lo:+.2f}, {hi:+.2f}]"
-
-
-def _ratio(value: float | None) -> str:
-    return MISSING if value is None else f"{value:.2f}"
-
-
-def _task_cell(score: TaskScore | None) -> str:
-    if score is None:
-        return MISSING
-    return f"{_interval(score.rate, *wilson_interval(score.successes, score.episodes))} ({len(score.seed_rates)})"
 
 
 def _table_row(cells: list[str]) -> str:
@@ -58,42 +43,18 @@ def _table_head(header: list[str]) -> list[str]:
     return [_table_row(header), "|" + " --- |" * len(header)]
 
 
-def _aggregate_columns(stats: RowStats) -> list[str]:
-    """IQM, mean, ÷ expert and ÷ the RL ceiling, or *incomplete*."""
-    if stats.points is None or stats.intervals is None:
-        return ["incomplete"] * 4
-    intervals = [_interval(stats.points[i], *stats.intervals[:, i]) for i in range(2)]
-    return [*intervals, _ratio(stats.by_expert), _ratio(stats.by_ceiling)]
-
-
-EXPLAINED = "([why](#why-these-rows-read-as-they-do))"
+def _table(table: Table) -> list[str]:
+    """A computed table as markdown lines."""
+    return [*_table_head(table.header), *(_table_row([e.text for e in row]) for row in table.rows)]
 
 
 def render_track(stats: SuiteStats, track: str, explained: Collection[str] = ()) -> list[str]:
     """The markdown table of one track: its own submissions and the reference rows, in the ranking's order; a row in
     ``explained`` links to its measured explanation."""
-    table = stats.table
-    header = ["submission", *(f"`{t}`" for t in table.tasks), "IQM", "mean", "÷ expert", f"÷ {CEILING}", "env steps",
-              "wall-clock s", "cells"]
     lines = [f"### Track `{track}`: {TRACKS[track]}", ""]
-    if not any(r.track == track for r in table.rows):
+    if not any(r.track == track for r in stats.table.rows):
         lines += [f"No `{track}` submission yet.", ""]
-    lines += _table_head(header)
-    for ranked in stats.ranking:
-        row = ranked.row
-        if row.track not in (track, REFERENCE):
-            continue
-        name = f"`{row.name}`" + (" *(reference)*" if row.track == REFERENCE else "")
-        if row.privileges:
-            name += f" *(privileged: {', '.join(row.privileges)})*"
-        if row.name in explained:
-            name += f" {EXPLAINED}"
-        tasks = [_task_cell(row.tasks.get(t)) for t in table.tasks]
-        cells = f"{row.cells}/{table.expected}" + (f", {row.diverged} diverged{DIVERGED_MARK}" if row.diverged else "")
-        cells += f", {row.old_core} on an older RL core{OLD_CORE_MARK}" if row.old_core else ""
-        usage = [f"{row.env_steps:,.0f}", f"{row.wall_time_s:,.1f}", cells]
-        lines.append(_table_row([name, *tasks, *_aggregate_columns(ranked), *usage]))
-    return [*lines, ""]
+    return [*lines, *_table(track_table(stats, track, explained)), ""]
 
 
 def render_explanations(stats: SuiteStats, explanations: Mapping[str, Explanation]) -> list[str]:
@@ -188,25 +149,10 @@ def render_curves(stats: SuiteStats) -> list[str]:
     return [*lines, ""]
 
 
-def _metric_columns(metrics: Metrics) -> list[str]:
-    """Final success, AUC, steps to half the final success, oscillation and the seed IQR and standard deviation."""
-    half = MISSING if metrics.half_step is None else f"{metrics.half_step / 1000:.1f}k ({metrics.half_cells})"
-    spread = [MISSING] * 2 if metrics.spread is None else [f"{v:.2f}" for v in metrics.spread]
-    return [f"{metrics.final:.2f}", _ratio(metrics.auc), half, _ratio(metrics.oscillation), *spread]
-
-
 def render_metrics(stats: SuiteStats) -> list[str]:
     """Sample efficiency and repeatability: per submission in the ranking's order, then per submission and task."""
-    columns = ["final", "AUC", "half final at", "oscillation", "seed IQR", "seed std"]
-    lines = ["### Sample efficiency and repeatability", "", *_table_head(["submission", "track", "cells", *columns])]
-    for ranked in stats.ranking:
-        metrics = stats.submission_metrics[ranked.row.name]
-        lines.append(_table_row([f"`{ranked.row.name}`", ranked.row.track, str(metrics.cells),
-                                 *_metric_columns(metrics)]))
-    lines += ["", *_table_head(["submission", "task", "seeds", *columns])]
-    for (submission, task), metrics in stats.task_metrics.items():
-        lines.append(_table_row([f"`{submission}`", f"`{task}`", str(metrics.cells), *_metric_columns(metrics)]))
-    return [*lines, ""]
+    lines = ["### Sample efficiency and repeatability", "", *_table(submission_metrics_table(stats))]
+    return [*lines, "", *_table(task_metrics_table(stats)), ""]
 
 
 def render_comparisons(stats: SuiteStats) -> list[str]:
@@ -225,7 +171,7 @@ def render_comparisons(stats: SuiteStats) -> list[str]:
             aggregates = ["incomplete"] * 2
         else:
             aggregates = [_signed_interval(pair.points[0], *pair.intervals[:, 0]),
-                          _interval(pair.points[1], *pair.intervals[:, 1])]
+                          interval(pair.points[1], *pair.intervals[:, 1])]
         lines.append(_table_row([f"`{pair.comparison.first}` − `{pair.comparison.second}`", *per_task, *aggregates]))
     return [
         *lines,
@@ -290,7 +236,7 @@ def render_ceiling(stats: SuiteStats) -> list[str]:
         ratios = [f"{row.tasks[t].rate / ceiling.tasks[t].rate:.2f}" if t in row.tasks and ceiling.tasks[t].rate > 0
                   else MISSING for t in tasks]
         lines.append(_table_row([f"`{row.name}`", *ratios]))
-    lines.append(_table_row([f"`{CEILING}` success", *(_task_cell(ceiling.tasks[t]) for t in tasks)]))
+    lines.append(_table_row([f"`{CEILING}` success", *(task_entry(ceiling.tasks[t]).text for t in tasks)]))
     return [*lines, ""]
 
 
