@@ -5,8 +5,9 @@ Pre-trains the reward exactly as ``baselines/ebm-ifo`` does (its ``submission.to
 state-only demonstrations of the task (built like the runner builds them), then rolls out on the suite's validation
 goals: the scripted expert; uniform random actions; and a "reacher" that moves the hand straight to the goal
 position without touching the puck (the risk the issue names: 82-91% of demo frames are the expert holding still
-at the goal, so a broad energy may reward "hand near the goal, object anywhere"). Prints the standardised reward
-(0 = the expert rows' mean energy, units of their std) every 50 steps and its episode mean.
+at the goal, so a broad energy may reward "hand near the goal, object anywhere"); and, with ``--results``, the saved
+policies of committed cells. Prints the standardised reward (0 = the expert rows' mean energy, units of their std)
+every 50 steps, its episode mean, and the hand's distance to the goal position (obs[36:39]) at the end.
 
     .venv/bin/python perf/energy_reward_shape.py --task push-v3 --goals 3
 """
@@ -14,6 +15,7 @@ at the goal, so a broad energy may reward "hand near the goal, object anywhere")
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
 import tomllib
@@ -28,8 +30,10 @@ from ifobench.harness.runner import demo_recipe, ensure_demos
 from ifobench.harness.suite import load_suite
 from ifobench.rl.energy import EnergyConfig, EnergyReward
 from ifobench.rl.imitation import expert_trajectories
+from ifobench.rl.sac import SACPolicy
 
-BASELINES = Path(__file__).resolve().parents[1] / "baselines"
+REPO = Path(__file__).resolve().parents[1]
+BASELINES = REPO / "baselines"
 
 
 def rollout(env: MetaWorldTask, goal: int, act) -> np.ndarray:
@@ -47,6 +51,8 @@ def main() -> None:
     parser.add_argument("--suite", default="cpu")
     parser.add_argument("--goals", type=int, default=3, help="validation goals to roll out on")
     parser.add_argument("--steps", type=int, help="pre-training steps (default: the submission's)")
+    parser.add_argument("--results", nargs="*", type=Path, default=[],
+                        help="result JSONs of SAC cells on the task whose saved policies are rolled out too")
     args = parser.parse_args()
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
@@ -69,14 +75,20 @@ def main() -> None:
         return np.append(np.clip(10.0 * (obs[36:39] - obs[:3]), -1, 1), -1.0)
 
     policies = {"expert": expert.get_action, "random": lambda obs: rng.uniform(-1, 1, 4), "reacher": reacher}
+    for path in args.results:
+        record = json.loads(path.read_text())
+        saved = SACPolicy.load(REPO / record["checkpoint"]["path"])
+        policies[f"{record['submission']['name']}-s{record['seed']}"] = lambda obs, saved=saved: saved.act(obs[None])[0]
     marks = list(range(0, HORIZON, 50))
-    print(f"{'policy':8s} {'goal':>4s} {'mean':>6s}  reward at steps {marks}")
+    print(f"{'policy':12s} {'goal':>4s} {'mean':>6s} {'hand-goal m':>11s}  reward at steps {marks}")
     for goal in range(args.goals):
         for name, act in policies.items():
-            states = torch.as_tensor(rollout(env, goal, act), dtype=torch.float32)
+            states = rollout(env, goal, act)
+            distance = float(np.linalg.norm(states[-1, :3] - states[-1, 36:39]))
+            states = torch.as_tensor(states, dtype=torch.float32)
             with torch.no_grad():
                 r = reward.reward({"obs": states[:-1], "next_obs": states[1:]}).numpy()
-            print(f"{name:8s} {goal:4d} {r.mean():6.2f}  " + " ".join(f"{r[t]:6.2f}" for t in marks))
+            print(f"{name:12s} {goal:4d} {r.mean():6.2f} {distance:11.3f}  " + " ".join(f"{r[t]:6.2f}" for t in marks))
 
 
 if __name__ == "__main__":
