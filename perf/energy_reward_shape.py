@@ -3,13 +3,21 @@ puck left behind" one, on validation goals (never the evaluation goals).
 
 Pre-trains the reward exactly as ``baselines/ebm-ifo`` does (its ``submission.toml`` energy table) on the suite's
 state-only demonstrations of the task (built like the runner builds them), then rolls out on the suite's validation
-goals: the scripted expert; uniform random actions; and a "reacher" that moves the hand straight to the goal
-position without touching the puck (the risk the issue names: 82-91% of demo frames are the expert holding still
+goals: the scripted expert; uniform random actions; a "reacher" that moves the hand straight to the goal
+position without touching the puck, and a "noisy" reacher (Gaussian action noise of std 0.5, as a stochastic policy
+explores near a good path) (the risk the issue names: 82-91% of demo frames are the expert holding still
 at the goal, so a broad energy may reward "hand near the goal, object anywhere"); and, with ``--results``, the saved
 policies of committed cells. Prints the standardised reward (0 = the expert rows' mean energy, units of their std)
 every 50 steps, its episode mean, and the hand's distance to the goal position (obs[36:39]) at the end.
 
+With ``--probes FILE`` (a probe file of the energy family) it pre-trains each probe's energy instead and prints one
+line per probe and goal: the episode means of the expert, random actions and the ``--results`` policies, and the
+reward of a slow reacher (hand to goal at a tenth of the reacher's gain) as its hand passes 15, 10, 5, 2 and 0.5 cm
+from the goal, with the rank correlation of reward and closeness along that path: whether the reward points
+towards the goal at all, before any probe costs an RL run.
+
     .venv/bin/python perf/energy_reward_shape.py --task push-v3 --goals 3
+    .venv/bin/python perf/energy_reward_shape.py --task reach-v3 --probes validation/probes/ebm-ifo.toml
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import torch
 
 from ifobench.data import load_demos
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
+from ifobench.harness.probes import load_probes
 from ifobench.harness.runner import demo_recipe, ensure_demos
 from ifobench.harness.suite import load_suite
 from ifobench.rl.energy import EnergyConfig, EnergyReward
@@ -34,6 +43,8 @@ from ifobench.rl.sac import SACPolicy
 
 REPO = Path(__file__).resolve().parents[1]
 BASELINES = REPO / "baselines"
+DISTANCES = (0.15, 0.10, 0.05, 0.02, 0.005)
+"""hand-goal distances (m) at which the slow reacher's reward is shown"""
 
 
 def rollout(env: MetaWorldTask, goal: int, act) -> np.ndarray:
@@ -45,6 +56,47 @@ def rollout(env: MetaWorldTask, goal: int, act) -> np.ndarray:
     return np.array(states)
 
 
+def energy_config(table: dict) -> EnergyConfig:
+    return EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+
+
+def pretrained(config: EnergyConfig, demos) -> tuple[EnergyReward, str]:
+    reward = EnergyReward(config, expert_trajectories(demos, False), 39, 4, seed=0)
+    start = time.perf_counter()
+    metrics = reward.pretrain()
+    return reward, f"{config.steps} steps in {time.perf_counter() - start:.0f} s, DSM loss {metrics['dsm_loss']:.3f}"
+
+
+def scored(reward: EnergyReward, states: np.ndarray) -> np.ndarray:
+    states = torch.as_tensor(states, dtype=torch.float32)
+    with torch.no_grad():
+        return reward.reward({"obs": states[:-1], "next_obs": states[1:]}).numpy()
+
+
+def reacher_with_gain(gain: float):
+    return lambda obs: np.append(np.clip(gain * (obs[36:39] - obs[:3]), -1, 1), -1.0)
+
+
+def rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    ranks = lambda x: np.argsort(np.argsort(x)).astype(float)  # noqa: E731  (no ties in float rewards/distances)
+    return float(np.corrcoef(ranks(a), ranks(b))[0, 1])
+
+
+def probe_lines(reward: EnergyReward, env: MetaWorldTask, goals: int, policies: dict) -> list[str]:
+    """Per goal: episode means of ``policies``, then the slow reacher's reward at ``DISTANCES`` and the rank
+    correlation of its reward with closeness to the goal."""
+    lines = []
+    for goal in range(goals):
+        means = [f"{scored(reward, rollout(env, goal, act)).mean():7.2f}" for act in policies.values()]
+        states = rollout(env, goal, reacher_with_gain(1.0))
+        distance = np.linalg.norm(states[1:, :3] - states[1:, 36:39], axis=1)
+        r = scored(reward, states)
+        at = [f"{r[np.argmin(np.abs(distance - d))]:6.2f}" if distance.min() <= d <= distance.max() else "     -"
+              for d in DISTANCES]
+        lines.append(f"{goal:4d} " + " ".join(means) + "   " + " ".join(at) + f"   {rank_correlation(r, -distance):5.2f}")
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="push-v3")
@@ -53,41 +105,47 @@ def main() -> None:
     parser.add_argument("--steps", type=int, help="pre-training steps (default: the submission's)")
     parser.add_argument("--results", nargs="*", type=Path, default=[],
                         help="result JSONs of SAC cells on the task whose saved policies are rolled out too")
+    parser.add_argument("--probes", type=Path, help="a probe file: pre-train and score each probe's energy")
     args = parser.parse_args()
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
-    table = tomllib.loads((BASELINES / "ebm-ifo" / "submission.toml").read_text())["hyperparameters"]["energy"]
-    config = EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
-    if args.steps:
-        config = EnergyConfig(**{**config.__dict__, "steps": args.steps})
     with tempfile.TemporaryDirectory() as cache:
         dataset, _ = ensure_demos(demo_recipe(suite, args.task, with_actions=False), Path(cache))
         demos = load_demos(dataset)
-    reward = EnergyReward(config, expert_trajectories(demos, False), 39, 4, seed=0)
-    start = time.perf_counter()
-    metrics = reward.pretrain()
-    print(f"{args.task}: energy pre-trained on {demos.num_episodes} demos, {config.steps} steps in "
-          f"{time.perf_counter() - start:.0f} s, DSM loss {metrics['dsm_loss']:.3f}")
     env = MetaWorldTask(args.task, suite.validation_goal_seed)
     expert, rng = scripted_expert(args.task), np.random.default_rng(0)
-
-    def reacher(obs: np.ndarray) -> np.ndarray:
-        return np.append(np.clip(10.0 * (obs[36:39] - obs[:3]), -1, 1), -1.0)
-
-    policies = {"expert": expert.get_action, "random": lambda obs: rng.uniform(-1, 1, 4), "reacher": reacher}
+    reacher = reacher_with_gain(10.0)
+    policies = {"expert": expert.get_action, "random": lambda obs: rng.uniform(-1, 1, 4), "reacher": reacher,
+                "noisy": lambda obs: np.clip(reacher(obs) + rng.normal(0.0, 0.5, 4), -1, 1)}
     for path in args.results:
         record = json.loads(path.read_text())
         saved = SACPolicy.load(REPO / record["checkpoint"]["path"])
         policies[f"{record['submission']['name']}-s{record['seed']}"] = lambda obs, saved=saved: saved.act(obs[None])[0]
+
+    if args.probes:
+        plan = load_probes(args.probes)
+        print(f"{'goal':>4s} " + " ".join(f"{name[:7]:>7s}" for name in policies)
+              + "   slow reacher's reward at " + " ".join(f"{100 * d:4.1f}cm" for d in DISTANCES) + "   rank corr")
+        for probe in plan.probes:
+            config = energy_config(probe.submission.hyperparameters["energy"])
+            reward, trained = pretrained(config, demos)
+            print(f"# {probe.name}: {trained}")
+            print("\n".join(probe_lines(reward, env, args.goals, policies)), flush=True)
+        return
+
+    table = tomllib.loads((BASELINES / "ebm-ifo" / "submission.toml").read_text())["hyperparameters"]["energy"]
+    config = energy_config(table)
+    if args.steps:
+        config = EnergyConfig(**{**config.__dict__, "steps": args.steps})
+    reward, trained = pretrained(config, demos)
+    print(f"{args.task}: energy pre-trained on {demos.num_episodes} demos, {trained}")
     marks = list(range(0, HORIZON, 50))
     print(f"{'policy':12s} {'goal':>4s} {'mean':>6s} {'hand-goal m':>11s}  reward at steps {marks}")
     for goal in range(args.goals):
         for name, act in policies.items():
             states = rollout(env, goal, act)
             distance = float(np.linalg.norm(states[-1, :3] - states[-1, 36:39]))
-            states = torch.as_tensor(states, dtype=torch.float32)
-            with torch.no_grad():
-                r = reward.reward({"obs": states[:-1], "next_obs": states[1:]}).numpy()
+            r = scored(reward, states)
             print(f"{name:12s} {goal:4d} {r.mean():6.2f} {distance:11.3f}  " + " ".join(f"{r[t]:6.2f}" for t in marks))
 
 
