@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -285,3 +286,41 @@ def test_a_zero_std_floor_is_the_old_normaliser_bit_for_bit():
     norm = _puck_height_norm(0.0)
     expected = torch.as_tensor(np.sqrt(norm.m2 / norm.count + norm.eps), dtype=torch.float32)
     assert torch.equal(norm.frozen_std, expected)
+
+
+def _random_batch(n: int = 32) -> Batch:
+    g = torch.Generator().manual_seed(0)
+    return {"obs": torch.rand(n, 2, generator=g), "act": torch.rand(n, 2, generator=g) * 2 - 1,
+            "next_obs": torch.rand(n, 2, generator=g), "terminated": torch.zeros(n)}
+
+
+@pytest.mark.parametrize("fixed_alpha", [0.0, 0.2])
+def test_a_fixed_temperature_is_never_tuned(fixed_alpha: float):
+    """``fixed_alpha`` holds the temperature (the review's entropy ablation); by default it is tuned."""
+    batch, reward = _random_batch(), torch.rand(32)
+    fixed = SACAgent(2, 2, dataclasses.replace(TINY, fixed_alpha=fixed_alpha), seed=0)
+    tuned = SACAgent(2, 2, TINY, seed=0)
+    alphas = [float(fixed.update(batch, reward)["alpha"]) for _ in range(3)]
+    assert alphas == [pytest.approx(fixed_alpha)] * 3
+    tuned_alphas = [float(tuned.update(batch, reward)["alpha"]) for _ in range(3)]
+    assert tuned_alphas[0] == pytest.approx(TINY.init_alpha) and tuned_alphas[2] != tuned_alphas[0]
+
+
+def test_without_entropy_the_actor_only_climbs_q():
+    """alpha = 0: L_pi = -E[min_i Q_i(s, a~)], no log pi term."""
+    agent = SACAgent(2, 2, dataclasses.replace(TINY, fixed_alpha=0.0), seed=0)
+    batch = _random_batch()
+    x = agent.inputs(batch["obs"])
+    generator_state = agent.generator.get_state()
+    with torch.no_grad():
+        pi_act, _ = agent.actor.sample(x, agent.generator)  # the action the update will draw first
+    agent.generator.set_state(generator_state)
+    actor_loss = float(agent.update(batch, torch.rand(32))["actor_loss"])
+    with torch.no_grad():  # the actor's loss reads the critic after the critic's step, as the update does
+        expected = -agent.critic(x, pi_act).min(0).values.mean()
+    assert actor_loss == pytest.approx(float(expected), rel=1e-5)
+
+
+def test_a_negative_fixed_temperature_is_refused():
+    with pytest.raises(TypeError, match="fixed_alpha"):
+        SACConfig(fixed_alpha=-0.1)

@@ -58,6 +58,9 @@ class SACConfig:
     """initial entropy temperature"""
     target_entropy: float | None = None
     """entropy target of the temperature loss; None means -|A|"""
+    fixed_alpha: float | None = None
+    """hold the temperature at this value instead of tuning it (0 removes the entropy terms from the targets and the
+    actor loss: the literature review's "does maximum-entropy exploration matter?" ablation); None tunes it"""
     normalize_obs: bool = True
     """normalise observations by running statistics, frozen at each episode end"""
     obs_std_floor: float = STD_FLOOR
@@ -69,6 +72,10 @@ class SACConfig:
     """env steps between calls of the ``log`` callback"""
     checkpoint_every: int = 10_000
     """env steps between checkpoints (written at the next episode end)"""
+
+    def __post_init__(self) -> None:
+        if self.fixed_alpha is not None and not self.fixed_alpha >= 0:
+            raise TypeError(f"fixed_alpha must be >= 0 (or absent to tune the temperature), got {self.fixed_alpha}")
 
 
 class SACAgent:
@@ -120,11 +127,14 @@ class SACAgent:
         x, next_x = self.inputs(batch["obs"], z), self.inputs(batch["next_obs"], z)
         pi_act, log_prob = self.actor.sample(x, self.generator)
 
-        alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-        alpha = self.log_alpha.detach().exp()
-        self.alpha_opt.zero_grad(set_to_none=True)
-        alpha_loss.backward()
-        self.alpha_opt.step()
+        if self.config.fixed_alpha is None:
+            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+            alpha = self.log_alpha.detach().exp()
+            self.alpha_opt.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_opt.step()
+        else:
+            alpha = torch.full((1,), self.config.fixed_alpha)
 
         with torch.no_grad():
             next_act, next_log_prob = self.actor.sample(next_x, self.generator)
