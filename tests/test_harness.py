@@ -369,7 +369,7 @@ set = {{ steps = 20 }}
 """
 
 
-def test_probes_run_each_variant_on_validation_goals_and_tabulate_them(tmp_path, cache):
+def test_probes_run_each_variant_on_validation_goals_and_tabulate_them(tmp_path, cache, capsys):
     from ifobench.harness.probes import load_probes, probe_table
     from ifobench.harness.runner import grid_suite, run_submissions
 
@@ -381,7 +381,12 @@ def test_probes_run_each_variant_on_validation_goals_and_tabulate_them(tmp_path,
     plan = load_probes(probe_file)
     validation = tmp_path / "validation"
     suite = grid_suite(plan.suite, "validation", validation)
-    assert main(["bench", "probe", str(probe_file), "--results", str(validation), "--cache", str(cache)]) == 0
+    common = ["--results", str(validation), "--cache", str(cache)]
+    assert main(["bench", "probe", str(probe_file), "--only", "longer", "--tasks", "reach-v3", *common]) == 0
+    assert sorted(p.name for p in (validation / "tiny").iterdir()) == ["walker@longer"]
+    assert main(["bench", "probe", str(probe_file), "--only", "longest", *common]) == 2
+    assert f"{probe_file}: no probe named longest (it has base, longer on reach-v3)" in capsys.readouterr().err
+    assert main(["bench", "probe", str(probe_file), *common]) == 0
     for name, steps in (("base", 10), ("longer", 20)):
         record = json.loads((validation / f"tiny/walker@{name}/reach-v3/seed-0.json").read_text())
         assert record["submission"]["hyperparameters"]["steps"] == steps and record["env_steps"] == steps

@@ -50,6 +50,8 @@ def register(groups: argparse._SubParsersAction) -> None:
     probe.add_argument("--threads", type=positive, default=1, help="torch threads for training (default 1)")
     probe.add_argument("--cache", help="demonstration cache directory (default: cache/demos)")
     probe.add_argument("--results", help="validation results directory (default: validation/results)")
+    probe.add_argument("--only", nargs="+", metavar="PROBE", help="run only these probes of the file (default: all)")
+    probe.add_argument("--tasks", nargs="+", help="run only these of the file's tasks (default: all)")
     probe.set_defaults(func=_probe)
     suites = commands.add_parser("suites", help="list the suites")
     suites.set_defaults(func=_suites)
@@ -94,6 +96,7 @@ def _probe(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ifobench.data.atomic import write_text_atomic
+    from ifobench.harness.errors import ProtocolError
     from ifobench.harness.probes import load_probes, probe_table
     from ifobench.harness.runner import DEMOS_CACHE, VALIDATION_DIR, grid_suite, run_submissions
 
@@ -105,8 +108,15 @@ def _probe(args: argparse.Namespace) -> int:
         write_text_atomic(out, probe_table(plan, suite, results))
         print(f"wrote {out}")
         return 0
+    probes = [p for p in plan.probes if not args.only or p.name in args.only]
+    unknown = sorted(set(args.only or ()) - {p.name for p in plan.probes})
+    unknown_tasks = sorted(set(args.tasks or ()) - set(plan.tasks))
+    if unknown or unknown_tasks:
+        what = f"no probe named {', '.join(unknown)}" if unknown else f"no task {', '.join(unknown_tasks)}"
+        raise ProtocolError(f"{plan.path}: {what} (it has {', '.join(p.name for p in plan.probes)} "
+                            f"on {', '.join(plan.tasks)})")
     cache = Path(args.cache) if args.cache else DEMOS_CACHE
-    records = run_submissions([p.submission for p in plan.probes], suite, list(plan.seeds), list(plan.tasks),
+    records = run_submissions([p.submission for p in probes], suite, list(plan.seeds), list(args.tasks or plan.tasks),
                               args.workers, results, cache, threads=args.threads)
     print(f"{len(records)} probe cell(s) run; results under {results}; the table: ifobench bench probe {args.file} --table")
     return 0
