@@ -230,8 +230,16 @@ def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, ca
     retrained = reproduce(path, retrain=True, tolerance=0.0)
     assert retrained.reproduced and "reproduces exactly" in retrained.summary
     record = json.loads(path.read_text())
-    record["evaluation"]["episodes"][0]["episode_return"] += 10.0
-    record["evaluation"]["mean_return"] += 10.0 / len(record["evaluation"]["episodes"])  # edited consistently
+    evaluation = record["evaluation"]
+    evaluation["episodes"][0]["episode_return"] += 10.0
+    evaluation["mean_return"] += 10.0 / len(evaluation["episodes"])  # edited consistently
+    path.write_text(json.dumps(record))
+    changed = reproduce(path)
+    assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
+    evaluation["episodes"][0]["episode_return"] -= 10.0
+    evaluation["mean_return"] -= 10.0 / len(evaluation["episodes"])
+    evaluation["episodes"][0]["expert_w1_m"] += 0.01  # the distance is compared too
+    evaluation["expert_w1_m"] = float(np.mean([e["expert_w1_m"] for e in evaluation["episodes"]]))
     path.write_text(json.dumps(record))
     changed = reproduce(path)
     assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
@@ -274,23 +282,36 @@ def test_verify_checks_every_number_a_result_shows_and_trusts_no_path_in_it(tmp_
             load_cells(tmp_path)
 
 
-def test_reevaluate_rewrites_the_evaluation_and_reevaluate_and_verify_refuse_a_changed_policy(tmp_path, cache, capsys):
+def test_reevaluate_adds_the_distance_and_refuses_changed_episodes_and_a_changed_policy(tmp_path, cache, capsys):
     from ifobench.harness.reproduce import reproduce
 
     sub = load_submission(REPO / "baselines" / "random")
     run_cell(sub, load_suite("smoke"), "reach-v3", 4, results_dir=tmp_path, cache=cache)
     path = tmp_path / "smoke/random/reach-v3/seed-4.json"
     record = json.loads(path.read_text())
-    true_return = record["evaluation"]["episodes"][0]["episode_return"]
-    record["evaluation"]["episodes"][0]["episode_return"] += 1.0
-    record["evaluation"]["mean_return"] += 1.0 / len(record["evaluation"]["episodes"])
+    distances = [e["expert_w1_m"] for e in record["evaluation"]["episodes"]]
+    assert record["evaluation"]["expert_w1_m"] == pytest.approx(np.mean(distances)) and min(distances) > 0.05
+    for episode in record["evaluation"]["episodes"]:  # as results made before the distance existed
+        del episode["expert_w1_m"]
+    del record["evaluation"]["expert_w1_m"]
     path.write_text(json.dumps(record))
+    assert reproduce(path).reproduced  # an old result still verifies
     assert main(["leaderboard", "reevaluate", str(path)]) == 0
-    assert "(1 of 10 episodes changed)" in capsys.readouterr().out
+    assert "(0 of 10 episodes changed), W1 to the expert" in capsys.readouterr().out
     again = json.loads(path.read_text())
-    assert again["evaluation"]["episodes"][0]["episode_return"] == true_return
+    assert [e["expert_w1_m"] for e in again["evaluation"]["episodes"]] == distances
     assert again["evaluation"]["provenance"]["git_commit"] == run_provenance()["git_commit"]
-    assert reproduce(path).reproduced
+    true_return = again["evaluation"]["episodes"][0]["episode_return"]
+    again["evaluation"]["episodes"][0]["episode_return"] += 1.0
+    again["evaluation"]["mean_return"] += 1.0 / len(again["evaluation"]["episodes"])
+    path.write_text(json.dumps(again))
+    before = path.read_bytes()
+    assert main(["leaderboard", "reevaluate", str(path)]) == 2
+    assert f"{path}: 1 of 10 episodes do not reproduce the recorded ones; nothing written" in capsys.readouterr().err
+    assert path.read_bytes() == before
+    assert main(["leaderboard", "reevaluate", "--accept-changes", str(path)]) == 0
+    assert "(1 of 10 episodes changed)" in capsys.readouterr().out
+    assert json.loads(path.read_text())["evaluation"]["episodes"][0]["episode_return"] == true_return
     policy_file = next(path.with_suffix(".policy").iterdir())
     policy_file.write_bytes(policy_file.read_bytes() + b" ")
     before = path.read_bytes()

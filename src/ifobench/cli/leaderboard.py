@@ -35,6 +35,9 @@ def register(groups: argparse._SubParsersAction) -> None:
     reevaluate = commands.add_parser("reevaluate", help="evaluate result cells' saved policies again with this harness and record it")
     reevaluate.add_argument("results", nargs="+", help="result JSONs under leaderboard/results")
     reevaluate.add_argument("--workers", type=positive, default=1, help="evaluation worker processes")
+    reevaluate.add_argument("--accept-changes", action="store_true",
+                            help="write the new evaluation even where episodes do not reproduce the recorded ones (for "
+                                 "when the harness's evaluation itself changed)")
     reevaluate.add_argument("--baselines", help="the only folder whose submissions a result may name (default: baselines/)")
     reevaluate.set_defaults(func=_reevaluate)
     render = commands.add_parser("render", help="render a result's saved policy on its evaluation goals as an MP4 clip "
@@ -84,7 +87,7 @@ def _reevaluate(args: argparse.Namespace) -> int:
 
     baselines = Path(args.baselines) if args.baselines else BASELINES
     for result in tqdm(args.results, desc="re-evaluate", unit="cell", disable=len(args.results) == 1):
-        tqdm.write(reevaluate(result, workers=args.workers, baselines=baselines))
+        tqdm.write(reevaluate(result, workers=args.workers, baselines=baselines, accept_changes=args.accept_changes))
     return 0
 
 

@@ -2,13 +2,14 @@
 protocol it claims, by ``leaderboard build`` and ``leaderboard verify`` alike, and the code it names is only ever
 looked up inside a submissions root.
 
-What is recomputed from the per-episode list: the success rate, the mean return, the median steps to success and
-the episode count (which must be the suite's, on goals 0..n-1 of the evaluation's goal seed). What is checked for
-consistency: the suite hash against the recorded suite config, the budget against the config, the env steps
-against the budget, the learning curve's points against the config's checkpoints (each rate a multiple of
-1/checkpoint_episodes), the dataset recipe against the suite's demos and the track, and the provenance's commit and
-lock digests as hex strings. The episodes themselves are reproduced by ``verify`` (re-evaluating the saved policy,
-whose files' sha256 are checked), and the curve by ``verify --retrain``.
+What is recomputed from the per-episode list: the success rate, the mean return, the median steps to success, the
+mean distance to the expert's states (where the episodes have one) and the episode count (which must be the
+suite's, on goals 0..n-1 of the evaluation's goal seed). What is checked for consistency: the suite hash against
+the recorded suite config, the budget against the config, the env steps against the budget, the learning curve's
+points against the config's checkpoints (each rate a multiple of 1/checkpoint_episodes), the dataset recipe
+against the suite's demos and the track, and the provenance's commit and lock digests as hex strings. The
+episodes themselves are reproduced by ``verify`` (re-evaluating the saved policy, whose files' sha256 are
+checked), and the curve by ``verify --retrain``.
 """
 
 from __future__ import annotations
@@ -61,14 +62,23 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
+DISTANCE = "expert_w1_m"
+"""an episode's W1 to the scripted expert's positions on its goal, metres (``harness.distribution``), and the mean
+over goals in the summary; results evaluated before it existed have neither"""
+
+
 def summary_of(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    """The evaluation summary that ``harness.evaluate.summarise`` writes, recomputed from the episode records."""
+    """The evaluation summary of the episode records, as ``harness.evaluate.summarise`` writes it: success rate,
+    mean return, median steps to first success and, where the episodes have it, the mean distance to the expert."""
     steps = [e["first_success_step"] for e in episodes if e["first_success_step"] is not None]
-    return {
+    summary = {
         "success_rate": float(np.mean([bool(e["success"]) for e in episodes])),
         "mean_return": float(np.mean([e["episode_return"] for e in episodes])),
         "median_steps_to_success": float(np.median(steps)) if steps else None,
     }
+    if episodes and DISTANCE in episodes[0]:
+        summary[DISTANCE] = float(np.mean([e[DISTANCE] for e in episodes]))
+    return summary
 
 
 def result_problems(record: dict[str, Any]) -> list[str]:
@@ -88,6 +98,12 @@ def result_problems(record: dict[str, Any]) -> list[str]:
         problems.append(f"field 'evaluation.episodes' must hold goals 0..{n - 1} once each, as the suite evaluates")
     elif not all(isinstance(e["success"], bool) for e in episodes):
         problems.append("field 'evaluation.episodes': 'success' must be true or false")
+    elif len({DISTANCE in e for e in episodes}) > 1 or (DISTANCE in evaluation) != (DISTANCE in episodes[0]):
+        problems.append(f"field 'evaluation.episodes': '{DISTANCE}' must be on every episode and in the summary, or "
+                        "nowhere")
+    elif DISTANCE in evaluation and not all(isinstance(e[DISTANCE], float) and 0 <= e[DISTANCE] < math.inf
+                                            for e in episodes):
+        problems.append(f"field 'evaluation.episodes': '{DISTANCE}' must be a finite distance >= 0")
     else:
         for key, value in summary_of(episodes).items():
             if not _same(evaluation.get(key), value):

@@ -3,7 +3,8 @@
 Episodes run in fixed groups of ``GROUP_SIZE`` goals stepped in lockstep, so the policy sees one batch per step;
 the groups are the same whatever the number of worker processes, and the policy runs with one torch thread,
 so the same policy and goals give identical numbers with any ``--workers``. Policies reach workers as a
-checkpoint directory (safetensors + JSON), never pickled.
+checkpoint directory (safetensors + JSON), never pickled. Each episode also records its distance to the scripted
+expert's states on the same goal (``harness.distribution``), the expert stepped the same way.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ifobench.envs import HORIZON, MetaWorldTask
+from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
+from ifobench.harness.check import summary_of
+from ifobench.harness.distribution import POSITION_SLOTS, positions, w1
 from ifobench.harness.submission import checked_actions, import_submission_module
 
 GROUP_SIZE = 10
@@ -51,9 +54,14 @@ class EpisodeResult:
     success: bool
     episode_return: float
     first_success_step: int | None
+    expert_w1_m: float
+    """W1 from the episode's visited positions to the scripted expert's on the same goal, metres
+    (``harness.distribution``)"""
 
 
 _ENVS: dict[tuple[str, int], list[MetaWorldTask]] = {}
+_EXPERT_POSITIONS: dict[tuple[str, int, int], np.ndarray] = {}
+"""the scripted expert's positions after every step, by (task, goal seed, goal): it is deterministic"""
 
 
 def _envs(task: str, goal_seed: int, n: int) -> list[MetaWorldTask]:
@@ -63,28 +71,52 @@ def _envs(task: str, goal_seed: int, n: int) -> list[MetaWorldTask]:
     return envs[:n]
 
 
+def _lockstep(act, envs: list[MetaWorldTask], goals: list[int], who: str
+              ) -> tuple[np.ndarray, list[int | None], np.ndarray]:
+    """Step ``envs`` on ``goals`` in lockstep for the full horizon, ``act`` mapping the batch of observations to
+    actions: the returns, the first success steps and the positions after every step, ``[goal, step, 6]``."""
+    obs = np.stack([env.reset(options={"goal": g})[0] for env, g in zip(envs, goals)])
+    returns = np.zeros(len(goals))
+    first: list[int | None] = [None] * len(goals)
+    visited = np.empty((len(goals), HORIZON, len(POSITION_SLOTS)))
+    for t in range(HORIZON):
+        actions = checked_actions(act(obs), len(goals), who)
+        for i, env in enumerate(envs):
+            obs[i], reward, _, _, info = env.step(actions[i])
+            returns[i] += reward
+            if first[i] is None and info["success"]:
+                first[i] = t + 1
+        visited[:, t] = positions(obs)
+    return returns, first, visited
+
+
+def expert_positions(task: str, goal_seed: int, goals: list[int]) -> list[np.ndarray]:
+    """The scripted expert's positions after every step on each goal, stepped as a policy is (``_lockstep``) once
+    per process and goal."""
+    missing = [g for g in goals if (task, goal_seed, g) not in _EXPERT_POSITIONS]
+    if missing:
+        expert = scripted_expert(task)
+        _, _, visited = _lockstep(lambda obs: [expert.get_action(o) for o in obs], _envs(task, goal_seed, len(missing)),
+                                  missing, "the scripted expert")
+        _EXPERT_POSITIONS.update({(task, goal_seed, g): v for g, v in zip(missing, visited)})
+    return [_EXPERT_POSITIONS[task, goal_seed, g] for g in goals]
+
+
 def run_group(policy, task: str, goal_seed: int, goals: list[int], who: str = "policy") -> list[EpisodeResult]:
-    """Run one group of goals in lockstep for the full horizon."""
+    """Run one group of goals in lockstep for the full horizon, then measure each episode's distance to the
+    expert's (the expert's episodes step the same environments after the policy's)."""
     import torch
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        envs = _envs(task, goal_seed, len(goals))
-        obs = np.stack([env.reset(options={"goal": g})[0] for env, g in zip(envs, goals)])
         policy.reset()
-        returns = np.zeros(len(goals))
-        first = [None] * len(goals)
-        for t in range(HORIZON):
-            actions = checked_actions(policy.act(obs), len(goals), who)
-            for i, env in enumerate(envs):
-                obs[i], reward, _, _, info = env.step(actions[i])
-                returns[i] += reward
-                if first[i] is None and info["success"]:
-                    first[i] = t + 1
+        returns, first, visited = _lockstep(policy.act, _envs(task, goal_seed, len(goals)), goals, who)
+        expert = expert_positions(task, goal_seed, goals)
     finally:
         torch.set_num_threads(threads)
-    return [EpisodeResult(g, first[i] is not None, float(returns[i]), first[i]) for i, g in enumerate(goals)]
+    return [EpisodeResult(g, first[i] is not None, float(returns[i]), first[i], w1(visited[i], expert[i]))
+            for i, g in enumerate(goals)]
 
 
 def _run_group_job(job: tuple[PolicyRef, str, int, list[int], str]) -> list[EpisodeResult]:
@@ -106,11 +138,6 @@ def evaluate(
 
 
 def summarise(episodes: list[EpisodeResult]) -> dict:
-    """Success rate, mean return and median steps to first success, with the per-episode outcomes."""
-    steps = [e.first_success_step for e in episodes if e.first_success_step is not None]
-    return {
-        "success_rate": float(np.mean([e.success for e in episodes])),
-        "mean_return": float(np.mean([e.episode_return for e in episodes])),
-        "median_steps_to_success": float(np.median(steps)) if steps else None,
-        "episodes": [asdict(e) for e in episodes],
-    }
+    """The summary numbers (``harness.check.summary_of``) with the per-episode outcomes."""
+    records = [asdict(e) for e in episodes]
+    return {**summary_of(records), "episodes": records}

@@ -1,18 +1,22 @@
 """``leaderboard verify``: re-run one result cell from its recorded config and seed.
 
-Re-evaluating the saved policy (its files checked against their recorded sha256) must reproduce every episode
-exactly. Retraining (``--retrain``) runs the cell again from scratch into a temporary directory and must land
-within ``tolerance`` of the recorded success rate (training on CPU is deterministic for most methods, but not
-promised across machines or thread counts).
+Re-evaluating the saved policy (its files checked against their recorded sha256) must reproduce every episode's
+outcome exactly and, where the result records it, its distance to the expert's states to float precision (the W1
+solver's and numpy's sums are not promised bit for bit across CPUs; the states are). Retraining (``--retrain``)
+runs the cell again from scratch into a temporary directory and must land within ``tolerance`` of the recorded
+success rate (training on CPU is deterministic for most methods, but not promised across machines or thread
+counts).
 
 ``leaderboard reevaluate`` replaces a result's evaluation by a new one of the same saved policy on the same goals,
-recording the code and machine that made it: for when the harness's evaluation changes but the trained policies
-do not.
+recording the code and machine that made it: to add what the harness measures now (the distance to the expert's
+states) to a result made before, which it refuses to write unless every episode reproduces; and, with
+``accept_changes``, for when the harness's evaluation itself changes but the trained policies do not.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import tempfile
 import time
 from dataclasses import dataclass
@@ -21,7 +25,7 @@ from pathlib import Path
 from ifobench.data.atomic import write_json_atomic
 from ifobench.data.provenance import sha256_file
 from ifobench.harness.evaluate import PolicyRef, evaluate, summarise
-from ifobench.harness.check import check_result, policy_class, submission_folder
+from ifobench.harness.check import DISTANCE, check_result, policy_class, submission_folder
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.health import RL_CORE_VERSION, old_core
 from ifobench.harness.results import REPO_ROOT, SCHEMA, run_provenance
@@ -30,6 +34,10 @@ from ifobench.harness.suite import Suite, cell_config, load_suite
 
 
 BASELINES = REPO_ROOT / "baselines"
+OUTCOME = ("goal", "success", "episode_return", "first_success_step")
+"""what an episode must reproduce exactly"""
+DISTANCE_TOLERANCE = 1e-9
+"""relative tolerance on a reproduced distance to the expert"""
 
 
 @dataclass
@@ -75,10 +83,28 @@ def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, wor
     return summarise(evaluate(ref, record["task"], recorded["goal_seed"], goals, workers, f"submission '{submission.name}'"))
 
 
+def _reproduces(again: dict, recorded: dict) -> bool:
+    """Whether a new episode reproduces a recorded one: its outcome exactly, its distance to the expert (where
+    recorded) to ``DISTANCE_TOLERANCE``."""
+    if any(again[k] != recorded[k] for k in OUTCOME):
+        return False
+    return DISTANCE not in recorded or math.isclose(again[DISTANCE], recorded[DISTANCE], rel_tol=DISTANCE_TOLERANCE,
+                                                    abs_tol=1e-12)
+
+
+def _changed(again: dict, recorded: dict) -> int:
+    """How many of the recorded evaluation's episodes the new one does not reproduce."""
+    return sum(not _reproduces(a, r) for a, r in zip(again["episodes"], recorded["episodes"], strict=True))
+
+
+def _distance(evaluation: dict) -> str:
+    return f"{100 * evaluation[DISTANCE]:.2f} cm" if DISTANCE in evaluation else "none"
+
+
 def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1, workers: int = 1,
               baselines: Path = BASELINES) -> Reproduction:
     """Re-evaluate (or retrain) the cell of ``result`` with the submission named in it, looked up in ``baselines``;
-    it reproduces when every episode and every summary number the result shows come out the same."""
+    it reproduces when every episode comes out the same (``_reproduces``; the summary numbers follow from them)."""
     path = Path(result)
     record = load_checked_result(path)
     suite = _suite_of(record, path)
@@ -87,10 +113,11 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
     cell = _cell(record, submission)
     if not retrain:
         again = _evaluate_saved_policy(record, path, submission, workers)
-        same = all(again[k] == recorded[k] for k in again)
+        same = _changed(again, recorded) == 0
         verdict = "reproduces exactly" if same else "DOES NOT reproduce"
         return Reproduction(same, f"{cell}: re-evaluated saved policy on {len(again['episodes'])} goals: success "
-                                  f"{again['success_rate']:.3f} vs recorded {recorded['success_rate']:.3f}; {verdict}")
+                                  f"{again['success_rate']:.3f} vs recorded {recorded['success_rate']:.3f}, W1 to the "
+                                  f"expert {_distance(again)} vs recorded {_distance(recorded)}; {verdict}")
     version = old_core(record)
     if version is not None:
         raise ProtocolError(f"{path}: trained on RL core {version}, this code has core {RL_CORE_VERSION}; retrain it at "
@@ -104,14 +131,15 @@ def reproduce(result: str | Path, retrain: bool = False, tolerance: float = 0.1,
                          results_dir=tmp / "results")["evaluation"]
     diff = abs(again["success_rate"] - recorded["success_rate"])
     ok = diff <= tolerance
-    exact = again["episodes"] == recorded["episodes"]
+    exact = _changed(again, recorded) == 0
     verdict = "reproduces exactly" if exact else ("reproduces within tolerance" if ok else "DOES NOT reproduce")
     return Reproduction(ok, f"{cell}: retrained: success {again['success_rate']:.3f} vs recorded "
                             f"{recorded['success_rate']:.3f} (|diff| {diff:.3f}, tolerance {tolerance}); {verdict}")
 
 
-def reevaluate(result: str | Path, workers: int = 1, baselines: Path = BASELINES) -> str:
-    """Evaluate the cell's saved policy again and write that evaluation, with its provenance, into the result."""
+def reevaluate(result: str | Path, workers: int = 1, baselines: Path = BASELINES, accept_changes: bool = False) -> str:
+    """Evaluate the cell's saved policy again and write that evaluation, with its provenance, into the result;
+    refused when an episode does not reproduce, unless ``accept_changes``."""
     path = Path(result)
     record = load_checked_result(path)
     _suite_of(record, path)
@@ -119,10 +147,13 @@ def reevaluate(result: str | Path, workers: int = 1, baselines: Path = BASELINES
     recorded = record["evaluation"]
     start = time.perf_counter()
     again = _evaluate_saved_policy(record, path, submission, workers)
+    changed, n = _changed(again, recorded), len(again["episodes"])
+    if changed and not accept_changes:
+        raise ProtocolError(f"{path}: {changed} of {n} episodes do not reproduce the recorded ones; nothing written "
+                            "(--accept-changes writes them, for when the harness's evaluation itself changed)")
     record["wall_time_s"]["eval"] = round(time.perf_counter() - start, 2)
     record["evaluation"] = {"goal_seed": recorded["goal_seed"], "horizon": recorded["horizon"], **again,
                             "provenance": run_provenance()}
     write_json_atomic(path, record)
-    changed = sum(a != b for a, b in zip(again["episodes"], recorded["episodes"]))
     return (f"{_cell(record, submission)}: success {recorded['success_rate']:.3f} -> {again['success_rate']:.3f} "
-            f"({changed} of {len(again['episodes'])} episodes changed)")
+            f"({changed} of {n} episodes changed), W1 to the expert {_distance(again)}")
