@@ -7,6 +7,7 @@ The tiny case: suite ``tiny`` with tasks reach-v3 and push-v3, 5 evaluation epis
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -461,6 +462,63 @@ def test_an_explained_row_links_to_its_measured_explanation(tmp_path):
     explanations.write_text(entry.format(name="gaifo") * 2)
     with pytest.raises(ProtocolError, match="submission 'gaifo' is explained twice"):
         build(results, tmp_path / "README.md", plots=False, explanations=explanations)
+
+
+def _with_distances(path: Path, metres: list[float], mean: float | None = None) -> None:
+    """Give a result's episodes these distances to the expert's states and their mean (or ``mean``), as the
+    harness records them."""
+    record = json.loads(path.read_text())
+    for episode, distance in zip(record["evaluation"]["episodes"], metres, strict=True):
+        episode["expert_w1_m"] = distance
+    record["evaluation"]["expert_w1_m"] = float(np.mean(metres)) if mean is None else mean
+    path.write_text(json.dumps(record))
+
+
+def test_distance_to_the_expert_in_centimetres_pooled_over_episodes_and_missing_for_older_cells(tmp_path, readme):
+    results = _write_results(tmp_path / "r")
+    cell = lambda name, task, seed: results / "tiny" / name / task / f"seed-{seed}.json"  # noqa: E731
+    for task in TASKS:
+        for seed in (0, 1):
+            _with_distances(cell("expert", task, seed), [0.0] * EPISODES)
+    _with_distances(cell("random", "reach-v3", 0), [0.3] * EPISODES)  # pooled with 0.2: 25 cm over 2 cells
+    _with_distances(cell("random", "reach-v3", 1), [0.2] * EPISODES)
+    _with_distances(cell("random", "push-v3", 0), [0.1, 0.2, 0.3, 0.4, 0.5])  # seed 1 as evaluated before: 30 cm
+    _with_distances(cell("gaifo", "reach-v3", 0), [0.01, 0.02, 0.03, 0.04, 0.05])
+    board = tmp_path / "board"
+    markdown = build(results, board / "README.md", plots=False).read_text()
+    section = markdown.split("### Distance to the expert's states (W1, cm)\n\n")[1].split("\n\n")[0]
+    lines = section.splitlines()
+    assert lines[0] == "| submission | track | `reach-v3` | `push-v3` | mean |"
+    rows = {cells[0]: cells[1:] for cells in ([c.strip() for c in line.strip("|").split("|")] for line in lines[2:])}
+    assert rows == {"`expert`": ["reference", "0.00 (2)", "0.00 (2)", "0.00"],
+                    "`gaifo`": ["ifo", "3.00 (1)", "–", "–"],
+                    "`random`": ["reference", "25.00 (2)", "30.00 (1)", "27.50"],  # (25 + 30) / 2
+                    "`bc`": ["oracle", "–", "–", "–"]}
+    assert list(rows) == ["`expert`", "`gaifo`", "`random`", "`bc`"]  # the ranking's order
+    page = (board / "index.html").read_text().split("<h3>Distance to the expert&#x27;s states (W1, cm)</h3>")[1]
+    key = re.search(r'<td data-sort="([^"]*)">27\.50</td>', page.split("</table>")[0])
+    assert key and float(key[1]) == pytest.approx(27.5)  # sorted by the number
+    assert "### Distance to the expert" not in readme  # no cell recorded one: no table
+
+
+@pytest.mark.parametrize("metres, mean, message", [
+    ([0.1] + [None] * (EPISODES - 1), 0.1, "'expert_w1_m' must be on every episode and in the summary, or nowhere"),
+    ([0.1] * EPISODES, 0.5, "field 'evaluation.expert_w1_m' is 0.5, but its episodes give 0.1"),
+    ([-0.1] * EPISODES, None, "'expert_w1_m' must be a finite distance >= 0"),
+])
+def test_a_distance_missing_from_some_episodes_negative_or_not_their_mean_is_refused(tmp_path, metres, mean, message):
+    results = _write_results(tmp_path / "r")
+    path = results / "tiny" / "random" / "reach-v3" / "seed-0.json"
+    _with_distances(path, [0.0] * EPISODES, mean)
+    record = json.loads(path.read_text())
+    for episode, distance in zip(record["evaluation"]["episodes"], metres):
+        if distance is None:
+            del episode["expert_w1_m"]
+        else:
+            episode["expert_w1_m"] = distance
+    path.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=re.escape(f"{path}: ") + ".*" + re.escape(message)):
+        load_cells(results)
 
 
 def test_the_page_shows_the_markdowns_numbers_and_links_only_files_beside_it(tmp_path, readme):

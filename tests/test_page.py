@@ -65,6 +65,17 @@ def test_a_clip_shows_the_recorded_episode_in_real_time(board):
     assert f'<video src="{CLIPS_FOLDER}/{clip.video}"' in (board / PAGE).read_text()
 
 
+def test_the_distance_to_the_expert_is_zero_for_the_expert_and_far_for_random(board):
+    import re
+
+    page = (board / PAGE).read_text().split("<h3>Distance to the expert&#x27;s states (W1, cm)</h3>")[1]
+    rows = re.findall(r'<tr><td data-sort="([^"]*)">.*?</td><td data-sort="[^"]*">[^<]*</td>'
+                      r'<td data-sort="([^"]*)">([^<]*)</td>', page.split("</table>")[0])
+    distances = {name: (float(key), text) for name, key, text in rows}
+    assert distances["expert"] == (0.0, "0.00 (1)")  # 0 by construction: the same states, step for step
+    assert distances["random"][0] > 5 and set(distances) == {"expert", "random", "walker"}
+
+
 def test_a_clip_is_only_rendered_from_the_policy_its_result_records(board, tmp_path):
     results = board.parent / "results"
     copy = tmp_path / "random" / "reach-v3"

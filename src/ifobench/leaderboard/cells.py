@@ -22,7 +22,7 @@ import numpy as np
 
 from ifobench.data.tomlfile import read_toml
 from ifobench.envs import EVAL_GOAL_SEED
-from ifobench.harness.check import FOLDER_NAME, check_result
+from ifobench.harness.check import DISTANCE, FOLDER_NAME, check_result
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.health import cell_divergence, old_core
 from ifobench.harness.results import SCHEMA, made_with
@@ -66,6 +66,9 @@ class Cell:
     """why the cell's SAC critic counts as diverged (``ifobench.harness.health``), or None"""
     old_core: int | None = None
     """the older RL core version a SAC cell was trained on, or None"""
+    expert_w1_m: tuple[float, ...] = ()
+    """each evaluation episode's W1 to the scripted expert's positions on its goal, metres; empty for a result
+    evaluated before the harness measured it"""
 
     @property
     def relative(self) -> Path:
@@ -236,6 +239,7 @@ def load_cell(path: Path, results_dir: Path, baselines: Path | None = None) -> C
         privileges=tuple(record["submission"].get("privileges", ())),
         diverged=cell_divergence(record),
         old_core=old_core(record),
+        expert_w1_m=tuple(e[DISTANCE] for e in episodes) if DISTANCE in get("evaluation") else (),
     )
     if cell.track not in (*TRACKS, REFERENCE):
         raise ValueError(f"{path}: field 'submission.track' is {cell.track!r}, not one of {[*TRACKS, REFERENCE]}")

@@ -11,14 +11,17 @@ from collections import Counter
 from collections.abc import Collection, Mapping, Sequence
 from typing import TYPE_CHECKING
 
+from ifobench.envs import HORIZON
 from ifobench.harness.health import RL_CORE_VERSION
 from ifobench.leaderboard.cells import CEILING, EXPERT, REFERENCE, TRACKS, Explanation
 from ifobench.leaderboard.stats import BOOTSTRAP_REPS, BOOTSTRAP_SEED, SuiteStats, cell_rates
 from ifobench.leaderboard.tables import (
+    DISTANCE_TITLE,
     DIVERGED_MARK,
     MISSING,
     OLD_CORE_MARK,
     Table,
+    distance_table,
     interval,
     submission_metrics_table,
     task_entry,
@@ -103,6 +106,14 @@ def render_notes(stats: SuiteStats) -> list[str]:
         "linear percentiles) and the sample standard deviation s_t (n_t − 1 in the denominator); per submission, "
         "pooled over its tasks: the mean of the task IQRs, and sqrt(Σ_t (n_t − 1) s_t² / Σ_t (n_t − 1)); only "
         f"over tasks with two seeds or more, otherwise {MISSING}.",
+        f"- **Distance to the expert's states**: per evaluation episode, the exact earth mover's distance W1 = min_P "
+        f"Σ_ij P_ij |x_i − y_j| (POT's `ot.emd2`, uniform weights, Euclidean ground cost) between the {HORIZON} states "
+        "after each step of the policy's episode and of the scripted expert's on the same goal, each state the 6-d "
+        "point of the hand's and the first object's positions (`obs[0:3]`, `obs[4:7]`), in centimetres; per task, "
+        "the mean over every episode of the cells that recorded it ((n) of them), and **mean** over the suite's "
+        f"tasks once every task has one ({MISSING}: no cell recorded it; `ifobench leaderboard reevaluate` adds it "
+        f"to older cells). `{EXPERT}` is 0 by construction and `random` gives the far end. Positions in metres, not "
+        "standardised: scaling each dimension by the expert's spread lets the dimensions it barely moves dominate.",
         "",
         "Papers:",
         *(f"- `{r.name}` ({r.track}): {r.paper}" for r in table.rows),
@@ -153,6 +164,13 @@ def render_metrics(stats: SuiteStats) -> list[str]:
     """Sample efficiency and repeatability: per submission in the ranking's order, then per submission and task."""
     lines = ["### Sample efficiency and repeatability", "", *_table(submission_metrics_table(stats))]
     return [*lines, "", *_table(task_metrics_table(stats)), ""]
+
+
+def render_distances(stats: SuiteStats) -> list[str]:
+    """How far each submission's visited states are from the expert's, per task, where a cell recorded it."""
+    if not stats.distances:
+        return []
+    return [f"### {DISTANCE_TITLE}", "", *_table(distance_table(stats)), ""]
 
 
 def render_comparisons(stats: SuiteStats) -> list[str]:
@@ -255,7 +273,7 @@ def render(suites: list[SuiteStats], results_label: str, plots: Sequence[Plot] =
     """The whole leaderboard: per suite, the ``ifo`` table, the ``oracle`` table, the measured explanations of rows
     that have one, the plots (``plots``, in
     ``plots_folder`` beside the markdown), the paired comparisons, the per-seed rates, the learning curves, the sample
-    efficiency and repeatability, the notes and the provenance."""
+    efficiency and repeatability, the distances to the expert's states, the notes and the provenance."""
     lines = ["# ifobench leaderboard", "", f"Written by `ifobench leaderboard build` from `{results_label}`.", ""]
     if not suites:
         lines += ["No results yet.", ""]
@@ -267,6 +285,6 @@ def render(suites: list[SuiteStats], results_label: str, plots: Sequence[Plot] =
         lines += render_plots([p for p in plots if p.suite == stats.table.name], plots_folder)
         lines += render_comparisons(stats)
         lines += render_ceiling(stats) + render_seeds(stats) + render_diverged(stats)
-        lines += render_curves(stats) + render_metrics(stats) + render_notes(stats)
+        lines += render_curves(stats) + render_metrics(stats) + render_distances(stats) + render_notes(stats)
         lines += render_provenance(stats, results_label)
     return "\n".join(lines)

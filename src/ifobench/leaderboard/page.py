@@ -17,7 +17,14 @@ from ifobench.leaderboard.cells import TRACKS, Explanation
 from ifobench.leaderboard.clips import CLIPS_FOLDER, Clip
 from ifobench.leaderboard.markdown import render_explanations, render_notes, render_provenance
 from ifobench.leaderboard.stats import SuiteStats
-from ifobench.leaderboard.tables import Entry, Table, submission_metrics_table, track_table
+from ifobench.leaderboard.tables import (
+    DISTANCE_TITLE,
+    Entry,
+    Table,
+    distance_table,
+    submission_metrics_table,
+    track_table,
+)
 
 if TYPE_CHECKING:
     from ifobench.leaderboard.plots import Plot
@@ -188,8 +195,10 @@ def _suite(stats: SuiteStats, results_label: str, plots: Sequence[Plot], plots_f
     if why:
         parts.append('<div id="why-these-rows-read-as-they-do">' + _blocks(why) + "</div>")
     parts += ["<h3>Sample efficiency and repeatability</h3>",
-              _table(submission_metrics_table(stats), f"suite {name}, sample efficiency and repeatability"),
-              _plots([p for p in plots if p.suite == name], plots_folder),
+              _table(submission_metrics_table(stats), f"suite {name}, sample efficiency and repeatability")]
+    if stats.distances:
+        parts += [f"<h3>{html.escape(DISTANCE_TITLE)}</h3>", _table(distance_table(stats), f"suite {name}, {DISTANCE_TITLE}")]
+    parts += [_plots([p for p in plots if p.suite == name], plots_folder),
               _clips([c for c in clips if c.suite == name]),
               "<h3>Provenance</h3>", _blocks(render_provenance(stats, results_label)),
               "<details><summary>How each column is computed, and the papers</summary>",
@@ -200,7 +209,7 @@ def _suite(stats: SuiteStats, results_label: str, plots: Sequence[Plot], plots_f
 def render(suites: list[SuiteStats], results_label: str, plots: Sequence[Plot] = (), plots_folder: str = "",
            clips: Sequence[Clip] = (), explanations: Mapping[str, Explanation] | None = None) -> str:
     """The whole page: per suite, the track tables, the measured explanations, the sample efficiency and
-    repeatability, the plots (``plots``, in ``plots_folder`` beside the page), the rollout clips, the provenance and
+    repeatability, the distances to the expert's states, the plots (``plots``, in ``plots_folder`` beside the page), the rollout clips, the provenance and
     the notes; then how to submit. Tables and numbers are those of the markdown (``leaderboard/README.md``)."""
     nav = " · ".join(f'<a href="#suite-{html.escape(s.table.name)}">{html.escape(s.table.name)}</a>' for s in suites)
     body = ["<h1>ifobench leaderboard</h1>",

@@ -253,6 +253,21 @@ def measure(cells: Sequence[Cell]) -> Metrics:
 
 
 @dataclass(frozen=True)
+class Distance:
+    """How far one submission's visited states are from the expert's on one task (``harness.distribution``)."""
+
+    metres: float
+    """the mean per-episode W1 over every episode of the cells that recorded one"""
+    cells: int
+
+
+def pooled_distance(cells: Sequence[Cell]) -> Distance | None:
+    """The episodes' W1 to the expert, pooled over the cells that recorded it; None when none did."""
+    values = [d for c in cells for d in c.expert_w1_m]
+    return Distance(float(np.mean(values)), sum(bool(c.expert_w1_m) for c in cells)) if values else None
+
+
+@dataclass(frozen=True)
 class SuiteStats:
     """Everything a renderer shows of one suite, computed once."""
 
@@ -265,6 +280,8 @@ class SuiteStats:
     submission_metrics: dict[str, Metrics]
     task_metrics: dict[tuple[str, str], Metrics]
     """by (submission, task): by submission, then in the suite's task order"""
+    distances: dict[tuple[str, str], Distance]
+    """by (submission, task), those with a cell that recorded one"""
 
 
 def rank(table: SuiteTable) -> list[RowStats]:
@@ -316,7 +333,8 @@ def summarise_curves(cells: list[Cell]) -> CurveSummary:
 
 def summarise(table: SuiteTable, comparisons: Sequence[Comparison] = ()) -> SuiteStats:
     """The ranking, the comparisons whose two submissions both have cells in the suite, the learning curves and the
-    sample efficiency and repeatability of each submission and each of its tasks."""
+    sample efficiency and repeatability of each submission and each of its tasks, and their distances to the
+    expert's states."""
     names = {r.name for r in table.rows}
     groups: dict[tuple[str, str], list[Cell]] = {}
     for cell in table.cells:
@@ -330,4 +348,5 @@ def summarise(table: SuiteTable, comparisons: Sequence[Comparison] = ()) -> Suit
         curves=[summarise_curves(cells) for cells in curves.values() if cells],
         submission_metrics={n: measure([c for c in table.cells if c.submission == n]) for n in sorted(names)},
         task_metrics={key: measure(groups[key]) for key in order},
+        distances={key: d for key in order if (d := pooled_distance(groups[key])) is not None},
     )

@@ -8,14 +8,17 @@ from __future__ import annotations
 from collections.abc import Collection
 from dataclasses import dataclass
 
+import numpy as np
+
 from ifobench.leaderboard.cells import CEILING, REFERENCE, TaskScore
-from ifobench.leaderboard.stats import Metrics, RowStats, SuiteStats, wilson_interval
+from ifobench.leaderboard.stats import Distance, Metrics, RowStats, SuiteStats, wilson_interval
 
 DIVERGED_MARK = "†"
 OLD_CORE_MARK = "‡"
 MISSING = "–"
 EXPLAINED = "([why](#why-these-rows-read-as-they-do))"
 METRIC_COLUMNS = ["final", "AUC", "half final at", "oscillation", "seed IQR", "seed std"]
+DISTANCE_TITLE = "Distance to the expert's states (W1, cm)"
 
 
 @dataclass(frozen=True)
@@ -110,3 +113,24 @@ def task_metrics_table(stats: SuiteStats) -> Table:
     rows = [[Entry(f"`{submission}`", submission), Entry(f"`{task}`", task), Entry(str(m.cells), m.cells),
              *metric_entries(m)] for (submission, task), m in stats.task_metrics.items()]
     return Table(["submission", "task", "seeds", *METRIC_COLUMNS], rows)
+
+
+def distance_entry(distance: Distance | None) -> Entry:
+    """W1 to the expert's states in centimetres, with the number of cells that recorded it."""
+    if distance is None:
+        return Entry(MISSING)
+    return Entry(f"{100 * distance.metres:.2f} ({distance.cells})", 100 * distance.metres)
+
+
+def distance_table(stats: SuiteStats) -> Table:
+    """Every submission's W1 to the expert's states per task (cm) and its mean over the suite's tasks (only when
+    every task has one), in the ranking's order."""
+    tasks, rows = stats.table.tasks, []
+    for ranked in stats.ranking:
+        row = ranked.row
+        per_task = [stats.distances.get((row.name, t)) for t in tasks]
+        known = [100 * d.metres for d in per_task if d is not None]
+        mean = float(np.mean(known)) if len(known) == len(tasks) else None
+        rows.append([Entry(f"`{row.name}`", row.name), Entry(row.track, row.track), *map(distance_entry, per_task),
+                     Entry(MISSING) if mean is None else Entry(f"{mean:.2f}", mean)])
+    return Table(["submission", "track", *(f"`{t}`" for t in tasks), "mean"], rows)
