@@ -35,6 +35,7 @@ from ifobench.envs import EVAL_GOAL_SEED, HORIZON, N_GOALS, MetaWorldTask
 from ifobench.rl import EnvReward, SACConfig, SACPolicy, train_sac
 from ifobench.rl.checkpoint import CheckpointDir
 from ifobench.rl.goals import RandomGoalTask
+from ifobench.rl.normalizer import STD_FLOOR
 
 
 class ScaledReward(gym.RewardWrapper):
@@ -131,6 +132,8 @@ def main() -> None:
                         help="also copy every save to CHECKPOINT-snapshots/step-N (for perf/sac_divergence.py)")
     parser.add_argument("--impl", choices=("ifobench", "sb3"), default="ifobench", help="whose SAC to train")
     parser.add_argument("--no-normalize", action="store_true", help="no observation normalisation (as SB3)")
+    parser.add_argument("--obs-std-floor", type=float, default=STD_FLOOR,
+                        help=f"smallest std the normaliser divides by (default {STD_FLOOR}, RL core 2; 0: RL core 1)")
     args = parser.parse_args()
     eval_env = MetaWorldTask(args.task, goal_seed=EVAL_GOAL_SEED)
     start = time.perf_counter()
@@ -145,7 +148,7 @@ def main() -> None:
         print(f"step {step:7d}  success {rate}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
 
     config = SACConfig(num_threads=args.threads, log_every=log_every, normalize_obs=not args.no_normalize,
-                       checkpoint_every=args.checkpoint_every)
+                       obs_std_floor=args.obs_std_floor, checkpoint_every=args.checkpoint_every)
     env = RandomGoalTask(args.task, goal_seed=0, seed=args.seed)
     if args.impl == "sb3":
         if args.checkpoint or not args.no_normalize:
