@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import re
@@ -243,6 +244,17 @@ def test_leaderboard_verify_reproduces_and_catches_a_changed_result(tmp_path, ca
     path.write_text(json.dumps(record))
     changed = reproduce(path)
     assert not changed.reproduced and "DOES NOT reproduce" in changed.summary
+
+
+def test_a_return_one_ulp_apart_is_the_same_episode_a_changed_outcome_is_not():
+    """Meta-World's reward sums float64 numpy/BLAS math whose last bits follow the CPU's SIMD kernels: a return
+    1 ulp apart (as measured between an Intel Xeon and an AMD EPYC) reproduces; any other change does not."""
+    from ifobench.harness.reproduce import _reproduces
+
+    recorded = {"goal": 2, "success": False, "episode_return": 1709.7396724064229, "first_success_step": None}
+    assert _reproduces({**recorded, "episode_return": math.nextafter(1709.7396724064229, 0.0)}, recorded)
+    assert not _reproduces({**recorded, "episode_return": 1709.7396724064229 * (1 + 1e-6)}, recorded)
+    assert not _reproduces({**recorded, "success": True, "first_success_step": 480}, recorded)
 
 
 @pytest.mark.parametrize("field, value, message", [

@@ -34,8 +34,12 @@ from ifobench.harness.suite import Suite, cell_config, load_suite
 
 
 BASELINES = REPO_ROOT / "baselines"
-OUTCOME = ("goal", "success", "episode_return", "first_success_step")
+OUTCOME = ("goal", "success", "first_success_step")
 """what an episode must reproduce exactly"""
+RETURN_TOLERANCE = 1e-9
+"""relative tolerance on a reproduced episode return: Meta-World's reward is float64 numpy/BLAS math whose last
+bits depend on the CPU's SIMD kernels (ebm-ifo reach-v3 seed 0, evaluated on an Intel Xeon with AVX-512 and again
+on an AMD EPYC: 7 of 50 returns 1 ulp apart, 1.2e-16 to 2.6e-16 relative, every success and first success equal)"""
 DISTANCE_TOLERANCE = 1e-9
 """relative tolerance on a reproduced distance to the expert"""
 
@@ -84,9 +88,11 @@ def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, wor
 
 
 def _reproduces(again: dict, recorded: dict) -> bool:
-    """Whether a new episode reproduces a recorded one: its outcome exactly, its distance to the expert (where
-    recorded) to ``DISTANCE_TOLERANCE``."""
+    """Whether a new episode reproduces a recorded one: its outcome exactly, its return to ``RETURN_TOLERANCE``,
+    its distance to the expert (where recorded) to ``DISTANCE_TOLERANCE``."""
     if any(again[k] != recorded[k] for k in OUTCOME):
+        return False
+    if not math.isclose(again["episode_return"], recorded["episode_return"], rel_tol=RETURN_TOLERANCE, abs_tol=1e-12):
         return False
     return DISTANCE not in recorded or math.isclose(again[DISTANCE], recorded[DISTANCE], rel_tol=DISTANCE_TOLERANCE,
                                                     abs_tol=1e-12)
