@@ -10,7 +10,8 @@ least 90% within 100k steps on reach-v3. Takes long (run it in the background):
     nohup .venv/bin/python perf/sac_sanity.py --threads 1 --checkpoint cache/sanity >> /tmp/sac_sanity.log 2>&1 &
 
 With ``--checkpoint`` a stopped run continues from its latest save (every 10k steps) when started again (not
-bit-exactly: the training-goal generator starts afresh).
+bit-exactly: the training-goal generator starts afresh); started on a finished run's save, it scores that run's
+final policy (on the goals ``--goals`` names) without training.
 
 ``--impl sb3`` trains Stable-Baselines3's SAC instead, at the core's settings (256x256 MLPs, batch 256, lr 3e-4,
 gamma 0.99, tau 0.005, 1000 random steps, one gradient step per env step, automatic temperature from 1.0 with
@@ -149,7 +150,10 @@ def main() -> None:
     if args.eval_every % log_every:
         parser.error("--eval-every must be a multiple of --log-every")
 
+    logged = []
+
     def log(step: int, metrics: dict[str, float], policy: SACPolicy | SB3Policy) -> None:
+        logged.append(step)
         rate = f"{success_rate(policy, eval_env):5.0%}" if step % args.eval_every == 0 else "    -"
         losses = " ".join(f"{k}={v:.3g}" for k, v in metrics.items())
         print(f"step {step:7d}  success {rate}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
@@ -163,7 +167,9 @@ def main() -> None:
         train_sb3(ScaledReward(env, args.reward_scale), args.steps, args.seed, config, log)
     else:
         checkpoint = args.checkpoint and CheckpointDir(args.checkpoint, extra=keep_snapshot if args.keep_snapshots else None)
-        train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=checkpoint)
+        policy = train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=checkpoint)
+        if args.steps not in logged:  # resumed from a save at the end of the budget: score the saved policy
+            print(f"step {args.steps:7d}  success {success_rate(policy, eval_env):5.0%}  (the save's policy)", flush=True)
 
 
 if __name__ == "__main__":
