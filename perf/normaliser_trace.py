@@ -1,8 +1,8 @@
 """When does an observation dimension's running std pass the normaliser's floor? (issue 26)
 
-RL core 2 floors the observation normaliser's std at 1e-2 (``ifobench.rl.normalizer``). On door-open-v3 the door's
-quaternion (obs[7:11], the task's progress variable) has std 6e-4 to 3e-3 under random actions, so the floor cuts
-its input gain until the door has moved enough. This script rebuilds the running std a training run's normaliser
+RL cores 2-3 floored the observation normaliser's std at 1e-2 (core 4: 1e-3, ``ifobench.rl.normalizer``). On
+door-open-v3 the door's quaternion (obs[7:11], the task's progress variable) has std 6e-4 to 3e-3 under random
+actions, so a floor of 1e-2 cuts its input gain until the door has moved enough. This script rebuilds the running std a training run's normaliser
 had at every step from the observations in its final save (``perf/sac_sanity.py --checkpoint DIR``: the replay
 holds every observation the normaliser saw, each reset's and each step's), checks the rebuild against the saved
 normaliser, and prints per slot the std every ``--every`` steps and the first step it passes the floor.
@@ -17,8 +17,6 @@ from pathlib import Path
 
 import numpy as np
 from safetensors.numpy import load_file
-
-from ifobench.rl.normalizer import STD_FLOOR
 
 
 def seen_observations(tensors: dict[str, np.ndarray]) -> np.ndarray:
@@ -45,7 +43,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="LABEL=CHECKPOINT_DIR of a perf/sac_sanity.py run")
     parser.add_argument("--slots", type=int, nargs="+", default=[7, 8, 9, 10], help="observation slots (door quaternion)")
-    parser.add_argument("--floor", type=float, default=STD_FLOOR)
+    parser.add_argument("--floor", type=float, default=1e-2,
+                        help="the std mark to report the first passing step of (default 1e-2: cores 2-3's floor, "
+                             "which a door quaternion passes once the door has moved)")
     parser.add_argument("--every", type=int, default=10_000, help="env steps between printed stds")
     args = parser.parse_args()
     for run in args.runs:

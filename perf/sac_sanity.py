@@ -137,7 +137,7 @@ def main() -> None:
     parser.add_argument("--impl", choices=("ifobench", "sb3"), default="ifobench", help="whose SAC to train")
     parser.add_argument("--no-normalize", action="store_true", help="no observation normalisation (as SB3)")
     parser.add_argument("--obs-std-floor", type=float, default=STD_FLOOR,
-                        help=f"smallest std the normaliser divides by (default {STD_FLOOR}, RL core 2; 0: RL core 1)")
+                        help=f"smallest std the normaliser divides by (default {STD_FLOOR}, RL core 4; 1e-2: cores 2-3; 0: core 1)")
     parser.add_argument("--goals", choices=("evaluation", "validation"), default="evaluation",
                         help="score on the evaluation goals (seed 2027) or the cpu suite's validation goals (for a "
                              "design choice)")

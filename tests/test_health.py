@@ -64,15 +64,16 @@ def test_sac_cells_of_an_older_rl_core_are_stale_and_others_are_not():
 
 def test_core_3_stales_learned_reward_cells_of_core_2_but_not_the_dense_reward_ceiling():
     """Core 3 changed only how the learned reward is seeded: a core-2 ``sac-dense`` cell (Meta-World's own
-    reward) trains the same on core 3, a core-2 ``ndi`` cell does not."""
+    reward) trains the same on core 3, a core-2 ``ndi`` cell does not; core 4's floor changes both."""
     from ifobench.harness.health import old_core
 
     ceiling = json.loads((REPO / "leaderboard/results/cpu/sac-dense/reach-v3/seed-0.json").read_text())
     energy = json.loads((REPO / "leaderboard/results/cpu/ndi/reach-v3/seed-0.json").read_text())
     assert ceiling["provenance"]["rl_core"] == energy["provenance"]["rl_core"] == 2
-    assert old_core(ceiling) is None and old_core(energy) == 2
+    assert old_core(ceiling, current=3) is None and old_core(energy, current=3) == 2
+    assert old_core(ceiling) == old_core(energy) == 2  # core 4's std floor changed every SAC cell
     ceiling["provenance"]["rl_core"] = 1
-    assert old_core(ceiling) == 1  # core 2's std floor changed every SAC cell
+    assert old_core(ceiling, current=3) == 1  # core 2's std floor changed every SAC cell
 
 
 def _known(step: int, q_max: float, alpha: float = 0.01, reward_max: float = 1.0) -> dict:

@@ -275,9 +275,9 @@ def _puck_height_norm(std_floor: float) -> RunningNorm:
 
 def test_a_dimension_that_barely_moved_is_not_blown_up_to_the_clip_bound():
     """Issue 26: lifting the puck by 2 mm put its normalised height at the clip bound (20 stds of 1e-4), where the
-    critic had never been fitted; with the std floor it is 0.2."""
+    critic had never been fitted; with the std floor (1e-3, core 4) it is 2."""
     lifted = torch.tensor([[0.0, 0.022]])
-    assert float(_puck_height_norm(STD_FLOOR).normalize(lifted)[0, 1]) == pytest.approx(0.2, rel=1e-3)
+    assert float(_puck_height_norm(STD_FLOOR).normalize(lifted)[0, 1]) == pytest.approx(2.0, rel=1e-3)
     assert float(_puck_height_norm(0.0).normalize(lifted)[0, 1]) == CLIP  # the old core's normaliser
     assert SACAgent(39, 4, SACConfig(), seed=0).norm.std_floor == STD_FLOOR
 

@@ -32,7 +32,7 @@ import math
 import statistics
 from typing import Any
 
-RL_CORE_VERSION = 3
+RL_CORE_VERSION = 4
 """Version of the shared SAC core's numerics, recorded in every result's provenance as ``rl_core``. A SAC cell
 trained on an older core is stale when a later version changed cells like it: ``bench run`` trains it again, the
 leaderboard marks it, and ``verify --retrain`` refuses it (the code that made it is at its recorded commit).
@@ -41,6 +41,8 @@ leaderboard marks it, and ``verify --retrain`` refuses it (the code that made it
 2. an observation std floor of 1e-2 (``ifobench.rl.normalizer.STD_FLOOR``, issue 26).
 3. the learned reward (discriminator or energy) seeds from its own stream, ``stream_seed(seed, "reward")``
    (``ifobench.rl.seeding``), no longer from the agent's seed; only cells with a learned reward change.
+4. the observation std floor lowered to 1e-3, chosen on validation goals (door-open-v3 lost its door's input gain
+   at 1e-2; issue 26).
 """
 LEARNED_REWARD_ONLY = frozenset({3})
 """core versions that changed only cells whose reward is learned, not cells on the environment's own reward"""
@@ -72,10 +74,11 @@ def learns_reward(record: dict[str, Any]) -> bool:
     return "dense_reward" not in (record.get("submission") or {}).get("privileges", ())
 
 
-def old_core(record: dict[str, Any]) -> int | None:
-    """The RL core version a SAC cell was trained on, when a later version changed cells like it; None otherwise."""
+def old_core(record: dict[str, Any], current: int = RL_CORE_VERSION) -> int | None:
+    """The RL core version a SAC cell was trained on, when a version after it, up to ``current``, changed cells
+    like it; None otherwise."""
     version = (record.get("provenance") or {}).get("rl_core", 1)
-    later = range(version + 1, RL_CORE_VERSION + 1)
+    later = range(version + 1, current + 1)
     changed = any(v not in LEARNED_REWARD_ONLY or learns_reward(record) for v in later)
     return version if is_sac_cell(record) and changed else None
 
