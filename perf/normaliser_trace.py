@@ -2,10 +2,11 @@
 
 RL cores 2-3 floored the observation normaliser's std at 1e-2 (core 4: 1e-3, ``ifobench.rl.normalizer``). On
 door-open-v3 the door's quaternion (obs[7:11], the task's progress variable) has std 6e-4 to 3e-3 under random
-actions, so a floor of 1e-2 cuts its input gain until the door has moved enough. This script rebuilds the running std a training run's normaliser
-had at every step from the observations in its final save (``perf/sac_sanity.py --checkpoint DIR``: the replay
-holds every observation the normaliser saw, each reset's and each step's), checks the rebuild against the saved
-normaliser, and prints per slot the std every ``--every`` steps and the first step it passes the floor.
+actions, so a floor of 1e-2 cuts its input gain until the door has moved enough. This script rebuilds the running
+std a training run's normaliser had at every step from the observations in its final save (``perf/sac_sanity.py
+--checkpoint DIR``: the replay holds every observation the normaliser saw, each reset's and each step's), checks the
+rebuild against the saved normaliser, and prints per slot the std every ``--every`` steps and the first step it
+passes ``--floor``.
 
     .venv/bin/python perf/normaliser_trace.py core1=/work/ckpt/door-core1-s1 core2=/work/ckpt/door-core2-s1
 """
