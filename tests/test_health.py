@@ -9,6 +9,12 @@ from pathlib import Path
 from ifobench.harness.health import cell_divergence, critic_divergence
 
 REPO = Path(__file__).resolve().parents[1]
+CELLS = Path(__file__).parent / "data" / "health_cells.json"
+
+
+def committed(cell: str) -> dict:
+    """A committed cell's training record (``SUBMISSION/TASK/seed-N``), frozen before later RL cores re-ran it."""
+    return json.loads(CELLS.read_text())["cells"][cell]
 
 
 def _record(step: int, q: float, critic_loss: float = 0.1, alpha: float = 0.1, reward: float = 0.5) -> dict:
@@ -46,18 +52,17 @@ def test_cells_without_sac_metrics_are_not_flagged():
 
 
 def test_the_committed_diverged_push_cell_is_flagged_and_its_neighbours_are_not():
-    results = REPO / "leaderboard/results/cpu/gail/push-v3"
-    assert "critic loss 152, over 100x" in cell_divergence(json.loads((results / "seed-1.json").read_text()))
-    assert cell_divergence(json.loads((results / "seed-2.json").read_text())) is None
+    assert "critic loss 152, over 100x" in cell_divergence(committed("gail/push-v3/seed-1"))
+    assert cell_divergence(committed("gail/push-v3/seed-2")) is None
 
 
 def test_sac_cells_of_an_older_rl_core_are_stale_and_others_are_not():
     from ifobench.harness.health import RL_CORE_VERSION, old_core
 
-    committed = json.loads((REPO / "leaderboard/results/cpu/gail/push-v3/seed-2.json").read_text())
-    assert "rl_core" not in committed["provenance"] and old_core(committed) == 1
-    committed["provenance"]["rl_core"] = RL_CORE_VERSION
-    assert old_core(committed) is None
+    gail = committed("gail/push-v3/seed-2")
+    assert "rl_core" not in gail["provenance"] and old_core(gail) == 1
+    gail["provenance"]["rl_core"] = RL_CORE_VERSION
+    assert old_core(gail) is None
     bc = json.loads((REPO / "leaderboard/results/cpu/bc/push-v3/seed-2.json").read_text())
     assert old_core(bc) is None  # behaviour cloning does not train on the SAC core
 
@@ -67,8 +72,7 @@ def test_core_3_stales_learned_reward_cells_of_core_2_but_not_the_dense_reward_c
     reward) trains the same on core 3, a core-2 ``ndi`` cell does not; core 4's floor changes both."""
     from ifobench.harness.health import old_core
 
-    ceiling = json.loads((REPO / "leaderboard/results/cpu/sac-dense/reach-v3/seed-0.json").read_text())
-    energy = json.loads((REPO / "leaderboard/results/cpu/ndi/reach-v3/seed-0.json").read_text())
+    ceiling, energy = committed("sac-dense/reach-v3/seed-1"), committed("ndi/reach-v3/seed-0")
     assert ceiling["provenance"]["rl_core"] == energy["provenance"]["rl_core"] == 2
     assert old_core(ceiling, current=3) is None and old_core(energy, current=3) == 2
     assert old_core(ceiling) == old_core(energy) == 2  # core 4's std floor changed every SAC cell
@@ -112,7 +116,6 @@ def test_meta_worlds_reward_scale_gives_the_bound_for_cells_that_did_not_log_rew
     against a bound near 134) and came back; the dense reward x 0.1 is at most 1 a step."""
     from ifobench.harness.health import cell_overestimation
 
-    results = REPO / "leaderboard/results/cpu/sac-dense/reach-v3"
-    seed1, seed2 = (json.loads((results / f"seed-{s}.json").read_text()) for s in (1, 2))
+    seed1, seed2 = committed("sac-dense/reach-v3/seed-1"), committed("sac-dense/reach-v3/seed-2")
     assert cell_divergence(seed2).startswith("Q max over 2x the bound")
     assert cell_divergence(seed1) is None and "peak 415 against 134 at 27000" in cell_overestimation(seed1)
