@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 from pathlib import Path
@@ -9,12 +10,13 @@ from pathlib import Path
 from ifobench.harness.health import cell_divergence, critic_divergence
 
 REPO = Path(__file__).resolve().parents[1]
-CELLS = Path(__file__).parent / "data" / "health_cells.json"
+CELLS = json.loads((Path(__file__).parent / "data" / "health_cells.json").read_text())["cells"]
 
 
 def committed(cell: str) -> dict:
-    """A committed cell's training record (``SUBMISSION/TASK/seed-N``), frozen before later RL cores re-ran it."""
-    return json.loads(CELLS.read_text())["cells"][cell]
+    """A copy of a committed cell's training record (``SUBMISSION/TASK/seed-N``), frozen before later RL cores re-ran
+    it."""
+    return copy.deepcopy(CELLS[cell])
 
 
 def _record(step: int, q: float, critic_loss: float = 0.1, alpha: float = 0.1, reward: float = 0.5) -> dict:

@@ -14,8 +14,8 @@ quaternion, std 5e-6 to 4e-7 under random actions) is divided by sqrt(eps) = 1e-
 (1 mm) puts it at the clip bound, 10, where the critic has never been fitted, and its Q values there diverged (issue
 26, ``perf/results/sac_divergence.txt``). Core 2's floor of 1e-2 stopped that but also cut the input gain of
 door-open-v3's door quaternion (std 6e-4 to 3e-3 under random actions) until the door had moved: on the cpu suite's
-validation goals 1e-3 scores door seeds 0-2 at 16 / 38 / 74% (mean 42.7%) against 1e-2's 0 / 70 / 0% (23.3%), and push-v3's
-critic stays healthy to 100k (``perf/results/sac_sanity-door-open-v3.txt``)."""
+validation goals 1e-3 scores door seeds 0-2 at 16 / 38 / 74% (mean 42.7%) against 1e-2's 0 / 70 / 0% (23.3%), and
+push-v3's critic stays healthy to 100k (``perf/results/sac_sanity-door-open-v3.txt``)."""
 
 
 class RunningNorm:
