@@ -567,12 +567,14 @@ def test_train_gets_a_log_without_the_curve_or_the_envs_and_the_server_keeps_the
 
 
 def test_a_probe_trained_on_an_older_rl_core_is_shown_but_not_compared():
-    """The committed milder-clip probe of ebm-ifo was trained on RL core 2, before its learned reward had its own
-    random stream (core 3): the table shows its number and says it is not compared."""
+    """ebm-ifo's milder-clip probe as committed at 1bd701d (frozen in tests/data/probe_results, so the test stands
+    when `bench probe` replaces it) was trained on RL core 2, before its learned reward had its own random stream
+    (core 3): the table shows its number and says it is not compared."""
     from ifobench.harness.probes import load_probes, probe_table
     from ifobench.harness.runner import grid_suite
 
+    frozen = REPO / "tests/data/probe_results"
     plan = load_probes(REPO / "validation/probes/ebm-ifo.toml")
-    table = probe_table(plan, grid_suite(plan.suite, "validation", REPO / "validation/results"), REPO / "validation/results")
+    table = probe_table(plan, grid_suite(plan.suite, "validation", frozen), frozen)
     row = next(line for line in table.splitlines() if line.startswith("| milder-clip |") and "reach-v3" in line)
     assert "0.00 [0.00, 0.07] on RL core 2, not compared (`bench probe` runs it again) | |" in row
