@@ -467,8 +467,13 @@ def test_a_probe_that_wins_on_one_seed_is_adopted_only_if_its_mean_over_all_seed
     assert _confirmation(probe, reference, plan, cell).endswith("reach-v3 0.27 against 0.30; door-open-v3 0.50 "
                                                                 "against 0.20. not adopted")
     rates[("sharper", "door-open-v3")] = [0.5]
-    assert "to confirm: `ifobench bench probe validation/probes/x.toml --confirm --only sharper base`" in \
-        _confirmation(probe, reference, plan, cell)
+    assert _confirmation(probe, reference, plan, cell).endswith(
+        "door-open-v3 0.50 against 0.20 (1 and 3 of 3 seeds). to confirm: "
+        "`ifobench bench probe validation/probes/x.toml --confirm --only sharper base`")
+    rates[("sharper", "door-open-v3")] = []  # the other task not run yet: nothing to average, seed 0 to run first
+    assert _confirmation(probe, reference, plan, cell).endswith(
+        "door-open-v3 not run. to run first: `ifobench bench probe validation/probes/x.toml --only sharper base`, "
+        "then confirm")
 
 
 @pytest.mark.parametrize("change,message", [

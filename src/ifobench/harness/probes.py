@@ -137,19 +137,30 @@ def _interval(record: dict[str, Any]) -> tuple[float, float]:
 
 
 def _confirmation(probe: Probe, reference: Probe, plan: ProbePlan, cell) -> str:
-    """The winner's mean success over all seeds against the reference's, per task, and whether it is adopted."""
+    """The winner's mean success over all seeds against the reference's, per task, and whether it is adopted; until
+    every seed is in, the means of the seeds there are (with their counts) and the command that runs the rest."""
     seeds = [*plan.seeds, *plan.confirm_seeds]
-    parts, above, complete = [], True, True
+    parts, above, unrun, unconfirmed = [], True, False, False
     for task in plan.tasks:
-        means = []
+        rates = []
         for who in (probe, reference):
-            rates = [r["evaluation"]["success_rate"] for s in seeds
-                     if (r := cell(who, task, s)) is not None and old_core(r) is None]
-            complete &= len(rates) == len(seeds)
-            means.append(sum(rates) / len(rates) if rates else float("nan"))
+            got = {s: r["evaluation"]["success_rate"] for s in seeds
+                   if (r := cell(who, task, s)) is not None and old_core(r) is None}
+            unrun |= any(s not in got for s in plan.seeds)
+            unconfirmed |= any(s not in got for s in plan.confirm_seeds)
+            rates.append(list(got.values()))
+        if not all(rates):
+            parts.append(f"{task} not run")
+            continue
+        means = [sum(r) / len(r) for r in rates]
         above &= means[0] > means[1]
-        parts.append(f"{task} {means[0]:.2f} against {means[1]:.2f}")
-    if not complete:
+        counts = "" if all(len(r) == len(seeds) for r in rates) else \
+            f" ({len(rates[0])} and {len(rates[1])} of {len(seeds)} seeds)"
+        parts.append(f"{task} {means[0]:.2f} against {means[1]:.2f}{counts}")
+    if unrun:
+        verdict = (f"to run first: `ifobench bench probe {_shown(plan.path)} --only {probe.name} {reference.name}`, "
+                   "then confirm")
+    elif unconfirmed:
         verdict = (f"to confirm: `ifobench bench probe {_shown(plan.path)} --confirm --only {probe.name} "
                    f"{reference.name}`")
     else:
