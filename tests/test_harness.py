@@ -583,3 +583,35 @@ def test_a_probe_trained_on_an_older_rl_core_is_shown_but_not_compared():
     table = probe_table(plan, grid_suite(plan.suite, "validation", frozen), frozen)
     row = next(line for line in table.splitlines() if line.startswith("| milder-clip |") and "reach-v3" in line)
     assert "0.00 [0.00, 0.07] on RL core 2, not compared (`bench probe` runs it again) | |" in row
+
+
+def test_a_probe_whose_critic_diverged_is_marked_and_is_not_a_winner(tmp_path):
+    """ebm-ifo's broader-noise probe on reach-v3 (frozen from 9d31e98) ends with its largest Q over twice what its
+    rewards allow: the table marks it † and lists why. Were it far above the reference, it would still not be a
+    winner to confirm."""
+    import shutil
+
+    from ifobench.harness.check import summary_of
+    from ifobench.harness.probes import load_probes, probe_table
+    from ifobench.harness.runner import grid_suite
+
+    frozen = tmp_path / "probe_results"
+    shutil.copytree(REPO / "tests/data/probe_results", frozen)
+    plan = load_probes(REPO / "validation/probes/ebm-ifo.toml")
+    suite = grid_suite(plan.suite, "validation", frozen)
+
+    def row(table: str) -> str:
+        return next(line for line in table.splitlines() if line.startswith("| broader-noise |") and "reach-v3" in line)
+
+    table = probe_table(plan, suite, frozen)
+    assert "| 0.10 [0.04, 0.21] † | = |" in row(table)
+    assert "- † broader-noise, reach-v3 seed 0: Q max over 2x the bound the reward allows" in table
+    path = frozen / "cpu/ebm-ifo@broader-noise/reach-v3/seed-0.json"
+    record = json.loads(path.read_text())
+    for episode in record["evaluation"]["episodes"]:
+        episode["success"], episode["first_success_step"] = True, episode["first_success_step"] or 1
+    record["evaluation"].update(summary_of(record["evaluation"]["episodes"]))
+    path.write_text(json.dumps(record))
+    table = probe_table(plan, suite, frozen)
+    assert "| 1.00 [0.93, 1.00] † | **better** |" in row(table)
+    assert "No probe is a winner yet" in table

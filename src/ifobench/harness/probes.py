@@ -21,6 +21,8 @@ A probe file (``validation/probes/<family>.toml``) is written before any of its 
 
 Each probe runs as the submission named ``<submission>@<probe>`` with ``set`` merged into its hyperparameters, through
 the same runner, into the validation results tree; ``probe_table`` writes what each probe scored beside the reference.
+Each cell's critic is checked as the leaderboard checks it (``harness.health``): a diverged one is marked † and its
+probe is not a winner, an overestimating one is marked °, with what was found listed under the table.
 A probe whose interval is above the reference's on a task and below it on none is a *winner*; with ``confirm_seeds``
 it is adopted only if, run on those seeds too (``bench probe --confirm``), its mean success over all the seeds is
 above the reference's on every task: a Wilson interval counts evaluation noise, not the spread between seeds.
@@ -37,7 +39,7 @@ from typing import Any
 from ifobench.data.tomlfile import read_toml
 from ifobench.harness.check import check_result
 from ifobench.harness.errors import ProtocolError
-from ifobench.harness.health import old_core
+from ifobench.harness.health import cell_divergence, cell_overestimation, old_core
 from ifobench.harness.results import REPO_ROOT, VALIDATION_DIR, made_with, read_result, result_path
 from ifobench.harness.submission import Submission, load_submission
 from ifobench.harness.suite import Suite
@@ -189,13 +191,16 @@ def probe_table(plan: ProbePlan, suite: Suite, results_dir: Path = VALIDATION_DI
 
     reference = next(p for p in plan.probes if p.name == plan.reference)
     verdicts: dict[str, list[str]] = {}
+    health: list[str] = []
+    diverged: set[str] = set()
     lines = [
         f"# Validation probes: {plan.probes[0].submission.name.split('@')[0]} on `{suite.name}` (goal seed "
         f"{suite.evaluation.goal_seed})",
         "",
         f"Written by `ifobench bench probe {_shown(plan.path)} --table` from `{_shown(results_dir)}`. Every probe was "
         "chosen before any was run. *vs reference*: **better** or **worse** when the 95% Wilson intervals do not "
-        "overlap, else `=`.",
+        "overlap, else `=`. † the cell's critic diverged (its probe is not a winner), ° it overestimated "
+        "(`ifobench.harness.health`).",
         "",
         "| probe | change | task | seed | success [95% CI] | vs reference | curve (success at each curve point) |",
         "|---|---|---|---|---|---|---|",
@@ -213,6 +218,13 @@ def probe_table(plan: ProbePlan, suite: Suite, results_dir: Path = VALIDATION_DI
                 if (stale := old_core(record)) is not None:  # trained on numerics that differ from the other probes'
                     lines.append(f"{head} {success} on RL core {stale}, not compared (`bench probe` runs it again) | | |")
                     continue
+                if found := cell_divergence(record):
+                    success = f"{success} †"
+                    diverged.add(probe.name)
+                    health.append(f"- † {probe.name}, {task} seed {seed}: {found}")
+                elif found := cell_overestimation(record):
+                    success = f"{success} °"
+                    health.append(f"- ° {probe.name}, {task} seed {seed}: {found}")
                 verdict = ""
                 if ref is not None and old_core(ref) is None and probe is not reference:
                     rlo, rhi = _interval(ref)
@@ -220,7 +232,10 @@ def probe_table(plan: ProbePlan, suite: Suite, results_dir: Path = VALIDATION_DI
                 verdicts.setdefault(probe.name, []).append(verdict)
                 curve = " ".join(f"{p['success_rate']:.2f}" for p in record["curve"])
                 lines.append(f"{head} {success} | {verdict} | {curve} |")
-    winners = [p for p in plan.probes if "**better**" in verdicts.get(p.name, []) and "**worse**" not in verdicts[p.name]]
+    if health:
+        lines += ["", "## Critic health", "", *health]
+    winners = [p for p in plan.probes if "**better**" in verdicts.get(p.name, []) and "**worse**" not in verdicts[p.name]
+               and p.name not in diverged]
     if plan.confirm_seeds:
         lines += ["", f"## Confirmation on seeds {', '.join(map(str, plan.confirm_seeds))}", ""]
         if not winners:
