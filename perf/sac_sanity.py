@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from ifobench.envs import EVAL_GOAL_SEED, HORIZON, N_GOALS, MetaWorldTask
+from ifobench.harness.health import critic_divergence, critic_overestimation
 from ifobench.harness.suite import load_suite
 from ifobench.rl import EnvReward, SACConfig, SACPolicy, train_sac
 from ifobench.rl.checkpoint import CheckpointDir
@@ -138,6 +139,8 @@ def main() -> None:
     parser.add_argument("--no-normalize", action="store_true", help="no observation normalisation (as SB3)")
     parser.add_argument("--obs-std-floor", type=float, default=STD_FLOOR,
                         help=f"smallest std the normaliser divides by (default {STD_FLOOR}, RL core 4; 1e-2: cores 2-3; 0: core 1)")
+    parser.add_argument("--critic-layer-norm", action="store_true",
+                        help="LayerNorm in the critics' hidden layers (RLPD; the RL core 5 candidate of issue 19)")
     parser.add_argument("--goals", choices=("evaluation", "validation"), default="evaluation",
                         help="score on the evaluation goals (seed 2027) or the cpu suite's validation goals (for a "
                              "design choice)")
@@ -151,15 +154,18 @@ def main() -> None:
         parser.error("--eval-every must be a multiple of --log-every")
 
     logged = []
+    records: list[dict[str, float]] = []
 
     def log(step: int, metrics: dict[str, float], policy: SACPolicy | SB3Policy) -> None:
         logged.append(step)
+        records.append({**metrics, "env_steps": step})
         rate = f"{success_rate(policy, eval_env):5.0%}" if step % args.eval_every == 0 else "    -"
         losses = " ".join(f"{k}={v:.3g}" for k, v in metrics.items())
         print(f"step {step:7d}  success {rate}  {time.perf_counter() - start:6.0f}s  {losses}", flush=True)
 
     config = SACConfig(num_threads=args.threads, log_every=log_every, normalize_obs=not args.no_normalize,
-                       obs_std_floor=args.obs_std_floor, checkpoint_every=args.checkpoint_every)
+                       obs_std_floor=args.obs_std_floor, checkpoint_every=args.checkpoint_every,
+                       critic_layer_norm=args.critic_layer_norm)
     env = RandomGoalTask(args.task, goal_seed=0, seed=args.seed)
     if args.impl == "sb3":
         if args.checkpoint or not args.no_normalize:
@@ -170,6 +176,10 @@ def main() -> None:
         policy = train_sac(env, EnvReward(args.reward_scale), args.steps, args.seed, config, log, checkpoint=checkpoint)
         if args.steps not in logged:  # resumed from a save at the end of the budget: score the saved policy
             print(f"step {args.steps:7d}  success {success_rate(policy, eval_env):5.0%}  (the save's policy)", flush=True)
+    if records and args.impl == "ifobench":  # the leaderboard's critic check, on the records this process logged
+        check = dict(reward_scale=args.reward_scale)
+        found = critic_divergence(records, **check) or critic_overestimation(records, **check)
+        print(f"critic ({records[0]['env_steps']}-{records[-1]['env_steps']} env steps): {found or 'healthy'}", flush=True)
 
 
 if __name__ == "__main__":

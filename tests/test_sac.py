@@ -18,6 +18,7 @@ from ifobench.rl import Batch, EnvReward, ReplayBuffer, SACConfig, SACPolicy, tr
 from ifobench.rl.diffusion_discriminator import DIFOConfig, DiffusionDiscriminator
 from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
 from ifobench.rl.goals import RandomGoalTask
+from ifobench.rl.networks import TwinCritic
 from ifobench.rl.normalizer import CLIP, STD_FLOOR, RunningNorm
 from ifobench.rl.sac import SACAgent
 
@@ -118,11 +119,13 @@ def test_policy_save_load_is_bit_exact(tmp_path: Path):
     assert wrong_permissions(tmp_path / "policy") == {}
 
 
-def test_resume_continues_identically(tmp_path: Path):
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_resume_continues_identically(tmp_path: Path, layer_norm: bool):
+    config = dataclasses.replace(TINY, critic_layer_norm=layer_norm)
     first = tmp_path / "run"
-    train_sac(PointEnv(), ToOrigin(), 100, seed=2, config=TINY, checkpoint=first)
-    resumed = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY, checkpoint=first)
-    straight = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=TINY)
+    train_sac(PointEnv(), ToOrigin(), 100, seed=2, config=config, checkpoint=first)
+    resumed = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=config, checkpoint=first)
+    straight = train_sac(PointEnv(), ToOrigin(), 200, seed=2, config=config)
     obs = np.random.default_rng(2).uniform(-1, 1, (9, 2))
     np.testing.assert_array_equal(resumed.act(obs), straight.act(obs))
 
@@ -345,3 +348,17 @@ def test_the_learned_reward_draws_from_another_stream_than_the_agent():
     assert abs(np.corrcoef(actor_first[:n], own_stream[:n])[0, 1]) < 0.05
     assert len({stream_seed(s, name) for s in range(3) for name in ("reward", "inverse_dynamics")}) == 6
     assert stream_seed(0, "reward") == stream_seed(0, "reward")
+
+
+def test_a_layer_normed_critic_cannot_extrapolate_without_bound_from_one_input():
+    """One input dimension far outside anything seen (a button height at the clip bound, scaled up): a plain critic's
+    Q grows with it, a LayerNorm critic's stays within |w_head| sqrt(width) of its bias (Ball et al. 2023)."""
+    torch.manual_seed(0)
+    plain, normed = TwinCritic(6, (32, 32)), TwinCritic(6, (32, 32), layer_norm=True)
+    obs, act = torch.randn(64, 4), torch.randn(64, 2)
+    far = obs.clone()
+    far[:, 0] = 1e4
+    with torch.no_grad():
+        bound = normed.head_weight.norm(dim=-1, keepdim=True) * 32**0.5
+        assert ((normed(far, act) - normed.head_bias).abs() <= bound + 1e-4).all()
+        assert (plain(far, act) - plain(obs, act)).abs().max() > 100 * bound.max()

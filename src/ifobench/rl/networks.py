@@ -97,23 +97,40 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(self.bias, x, self.weight)
 
 
+class EnsembleLayerNorm(nn.Module):
+    """Layer normalisation over the last dimension with a learned scale and shift per ensemble member."""
+
+    def __init__(self, n: int, dim: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(n, 1, dim))
+        self.bias = nn.Parameter(torch.zeros(n, 1, dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.layer_norm(x, x.shape[-1:]) * self.weight + self.bias
+
+
 class TwinCritic(nn.Module):
     """Clipped double-Q critics (Fujimoto et al. 2018) as one ensemble: ``Q(s, a) -> [n, B]``.
 
+    With ``layer_norm`` each hidden layer is Linear -> LayerNorm -> ReLU, as RLPD's critics (Ball et al. 2023,
+    Sec. 4.2): the features of any input, however far outside the replay data, have the norm of the features the
+    critic was fitted on, so the head cannot extrapolate Q without bound from one extreme input dimension.
     The scalar output layer is a multiply-and-sum: a batched GEMM with one output column is slow on CPU.
     """
 
-    def __init__(self, in_dim: int, hidden: tuple[int, ...], n: int = 2):
+    def __init__(self, in_dim: int, hidden: tuple[int, ...], n: int = 2, layer_norm: bool = False):
         super().__init__()
         self.n = n
         dims = (in_dim, *hidden)
         self.layers = nn.ModuleList(EnsembleLinear(n, i, o) for i, o in zip(dims[:-1], dims[1:]))
+        self.norms = nn.ModuleList(EnsembleLayerNorm(n, o) for o in hidden) if layer_norm else None
         head = EnsembleLinear(n, dims[-1], 1)
         self.head_weight = nn.Parameter(head.weight.detach().transpose(1, 2).contiguous())
         self.head_bias = nn.Parameter(head.bias.detach().view(n, 1))
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         h = torch.cat([x, action], dim=-1).expand(self.n, -1, -1)
-        for layer in self.layers:
-            h = F.relu(layer(h))
+        for i, layer in enumerate(self.layers):
+            h = layer(h)
+            h = F.relu(self.norms[i](h) if self.norms is not None else h)
         return (h * self.head_weight).sum(-1) + self.head_bias

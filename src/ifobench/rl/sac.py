@@ -66,6 +66,9 @@ class SACConfig:
     obs_std_floor: float = STD_FLOOR
     """smallest std an observation dimension is divided by (0: the RL core before issue 26, whose push-v3 critics
     diverged; see ``ifobench.rl.normalizer.STD_FLOOR``)"""
+    critic_layer_norm: bool = False
+    """LayerNorm after each hidden layer of the critics (RLPD, Ball et al. 2023): bounds how far Q extrapolates on
+    inputs the critic was not fitted on (issue 19: button-press-topdown-v3's button height at the clip bound)"""
     num_threads: int = 2
     """torch CPU threads"""
     log_every: int = 1000
@@ -87,7 +90,7 @@ class SACAgent:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             self.actor = Actor(obs_dim + cond_dim, act_dim, config.hidden)
-            self.critic = TwinCritic(obs_dim + cond_dim + act_dim, config.hidden)
+            self.critic = TwinCritic(obs_dim + cond_dim + act_dim, config.hidden, layer_norm=config.critic_layer_norm)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.full((1,), math.log(config.init_alpha), requires_grad=True)
         self.target_entropy = -float(act_dim) if config.target_entropy is None else config.target_entropy
