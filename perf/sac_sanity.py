@@ -139,7 +139,8 @@ def main() -> None:
     parser.add_argument("--no-normalize", action="store_true", help="no observation normalisation (as SB3)")
     parser.add_argument("--obs-std-floor", type=float, default=STD_FLOOR,
                         help=f"smallest std the normaliser divides by (default {STD_FLOOR}, RL core 4; 1e-2: cores 2-3; 0: core 1)")
-    parser.add_argument("--critic-layer-norm", action="store_true",
+    parser.add_argument("--critic-layer-norm", action=argparse.BooleanOptionalAction,
+                        default=SACConfig.critic_layer_norm,
                         help="LayerNorm in the critics' hidden layers (RLPD; the RL core 5 candidate of issue 19)")
     parser.add_argument("--goals", choices=("evaluation", "validation"), default="evaluation",
                         help="score on the evaluation goals (seed 2027) or the cpu suite's validation goals (for a "
