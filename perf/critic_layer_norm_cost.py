@@ -1,9 +1,9 @@
-"""What LayerNorm in the critics (the RL core 5 candidate, ``SACConfig.critic_layer_norm``) adds to one SAC update.
+"""What LayerNorm in the critics (RL core 5, ``SACConfig.critic_layer_norm``) adds to one SAC update.
 
 Times ``SACAgent.update`` on fixed random batches of Meta-World's sizes (39-d observations, 4-d actions, batch 256,
 256x256 networks), the plain critics and the LayerNorm ones alternating in rounds, so that load from other processes
 hits both alike, and prints updates per second of each and their ratio. The update is most of a SAC env step's cost
-(``perf/sac_speed.py``), so the ratio bounds what the candidate adds to a cell's wall-clock.
+(``perf/sac_speed.py``), so the ratio bounds what core 5 adds to a cell's wall-clock.
 
     .venv/bin/python perf/critic_layer_norm_cost.py --updates 300 --rounds 5
 """

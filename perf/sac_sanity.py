@@ -141,7 +141,7 @@ def main() -> None:
                         help=f"smallest std the normaliser divides by (default {STD_FLOOR}, RL core 4; 1e-2: cores 2-3; 0: core 1)")
     parser.add_argument("--critic-layer-norm", action=argparse.BooleanOptionalAction,
                         default=SACConfig.critic_layer_norm,
-                        help="LayerNorm in the critics' hidden layers (RLPD; the RL core 5 candidate of issue 19)")
+                        help="LayerNorm in the critics' hidden layers (RLPD; RL core 5, issue 19; --no-critic-layer-norm is core 4)")
     parser.add_argument("--goals", choices=("evaluation", "validation"), default="evaluation",
                         help="score on the evaluation goals (seed 2027) or the cpu suite's validation goals (for a "
                              "design choice)")

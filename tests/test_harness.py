@@ -588,15 +588,22 @@ def test_a_probe_trained_on_an_older_rl_core_is_shown_but_not_compared():
 def test_a_probe_whose_critic_diverged_is_marked_and_is_not_a_winner(tmp_path):
     """ebm-ifo's broader-noise probe on reach-v3 (frozen from 9d31e98) ends with its largest Q over twice what its
     rewards allow: the table marks it † and lists why. Were it far above the reference, it would still not be a
-    winner to confirm."""
+    winner to confirm. (Frozen on RL core 4: the copies here are restamped with the current core, as a probe that
+    `bench probe` ran again would be, so that the table compares them.)"""
     import shutil
 
     from ifobench.harness.check import summary_of
+    from ifobench.harness.health import RL_CORE_VERSION
     from ifobench.harness.probes import load_probes, probe_table
     from ifobench.harness.runner import grid_suite
 
     frozen = tmp_path / "probe_results"
     shutil.copytree(REPO / "tests/data/probe_results", frozen)
+    for name in ("as-committed", "broader-noise"):
+        path = frozen / f"cpu/ebm-ifo@{name}/reach-v3/seed-0.json"
+        record = json.loads(path.read_text())
+        record["provenance"]["rl_core"] = RL_CORE_VERSION
+        path.write_text(json.dumps(record))
     plan = load_probes(REPO / "validation/probes/ebm-ifo.toml")
     suite = grid_suite(plan.suite, "validation", frozen)
 

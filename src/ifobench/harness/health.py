@@ -32,7 +32,7 @@ import math
 import statistics
 from typing import Any
 
-RL_CORE_VERSION = 4
+RL_CORE_VERSION = 5
 """Version of the shared SAC core's numerics, recorded in every result's provenance as ``rl_core``. A SAC cell
 trained on an older core is stale when a later version changed cells like it: ``bench run`` trains it again, the
 leaderboard marks it, and ``verify --retrain`` refuses it (the code that made it is at its recorded commit).
@@ -43,6 +43,9 @@ leaderboard marks it, and ``verify --retrain`` refuses it (the code that made it
    (``ifobench.rl.seeding``), no longer from the agent's seed; only cells with a learned reward change.
 4. the observation std floor lowered to 1e-3, chosen on validation goals (door-open-v3 lost its door's input gain
    at 1e-2; issue 26).
+5. LayerNorm in the critics (RLPD, Ball et al. 2023; ``SACConfig.critic_layer_norm``), chosen on validation goals by
+   a rule fixed before its runs (issue 19: button-press-topdown-v3's critic diverged at the 1e-3 floor;
+   ``perf/results/sac_sanity-critic-layer-norm.txt``).
 """
 LEARNED_REWARD_ONLY = frozenset({3})
 """core versions that changed only cells whose reward is learned, not cells on the environment's own reward"""

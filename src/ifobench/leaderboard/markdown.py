@@ -91,8 +91,8 @@ def render_notes(stats: SuiteStats) -> list[str]:
         f"trained before a change of the core's numerics that applies to them (now version {RL_CORE_VERSION}; version "
         "2, the observation std floor of issue 26, changed every SAC cell; version 3, the learned reward's own random "
         "stream, every cell with a learned reward, so not `sac-dense`; version 4, the std floor lowered to 1e-3, every "
-        "SAC cell); they stand until re-run (`ifobench bench run` "
-        "re-runs them).",
+        "SAC cell; version 5, LayerNorm in the critics, every SAC cell); they stand until re-run (`ifobench bench "
+        "run` re-runs them).",
         "- **env steps**: training environment steps per cell (evaluation steps do not count); **wall-clock s**: "
         "train + evaluation seconds per cell; both are means over the cells present.",
         "- **Learning curves**: success on the suite's checkpoint goals (a spread subset of the 50 held-out goals) "

@@ -66,9 +66,10 @@ class SACConfig:
     obs_std_floor: float = STD_FLOOR
     """smallest std an observation dimension is divided by (0: the RL core before issue 26, whose push-v3 critics
     diverged; see ``ifobench.rl.normalizer.STD_FLOOR``)"""
-    critic_layer_norm: bool = False
-    """LayerNorm after each hidden layer of the critics (RLPD, Ball et al. 2023): bounds how far Q extrapolates on
-    inputs the critic was not fitted on (issue 19: button-press-topdown-v3's button height at the clip bound)"""
+    critic_layer_norm: bool = True
+    """LayerNorm after each hidden layer of the critics (RLPD, Ball et al. 2023; RL core 5): bounds how far Q
+    extrapolates on inputs the critic was not fitted on (issue 19: with the 1e-3 std floor a 1 cm press of
+    button-press-topdown-v3's button sits at the clip bound, where core 4's critic diverged); False is core 4's critic"""
     num_threads: int = 2
     """torch CPU threads"""
     log_every: int = 1000
