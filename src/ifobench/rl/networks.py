@@ -123,14 +123,13 @@ class TwinCritic(nn.Module):
         self.n = n
         dims = (in_dim, *hidden)
         self.layers = nn.ModuleList(EnsembleLinear(n, i, o) for i, o in zip(dims[:-1], dims[1:]))
-        self.norms = nn.ModuleList(EnsembleLayerNorm(n, o) for o in hidden) if layer_norm else None
+        self.norms = nn.ModuleList(EnsembleLayerNorm(n, o) if layer_norm else nn.Identity() for o in hidden)
         head = EnsembleLinear(n, dims[-1], 1)
         self.head_weight = nn.Parameter(head.weight.detach().transpose(1, 2).contiguous())
         self.head_bias = nn.Parameter(head.bias.detach().view(n, 1))
 
     def forward(self, x: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         h = torch.cat([x, action], dim=-1).expand(self.n, -1, -1)
-        for i, layer in enumerate(self.layers):
-            h = layer(h)
-            h = F.relu(self.norms[i](h) if self.norms is not None else h)
+        for layer, norm in zip(self.layers, self.norms):
+            h = F.relu(norm(layer(h)))
         return (h * self.head_weight).sum(-1) + self.head_bias
