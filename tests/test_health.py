@@ -121,3 +121,29 @@ def test_meta_worlds_reward_scale_gives_the_bound_for_cells_that_did_not_log_rew
     seed1, seed2 = committed("sac-dense/reach-v3/seed-1"), committed("sac-dense/reach-v3/seed-2")
     assert cell_divergence(seed2).startswith("Q max over 2x the bound")
     assert cell_divergence(seed1) is None and "peak 415 against 134 at 27000" in cell_overestimation(seed1)
+
+
+def test_below_zero_rewards_get_a_bound_below_zero_and_a_critic_rising_past_it_is_reported():
+    """The energy family's rewards are never positive: the committed sharper-energy door-open-v3 probe's batch rewards
+    are at most -0.22, so its critic may not exceed about -8, yet its largest Q jumps from about -170 to +34 at
+    95-98k. A bound floored at 0 (13.6) missed it."""
+    from ifobench.harness.health import cell_overestimation
+
+    cell = committed("ebm-ifo@sharper-energy/door-open-v3/seed-0")
+    assert cell_divergence(cell) is None
+    assert cell_overestimation(cell) == ("Q max above the bound the reward allows in 4 of 98 records (1 run of 3 or "
+                                         "more, 95000 to 98000 env steps); peak 34.5 against -7.96 at 98000")
+    rising = [_known(s, 30.0 if 95_000 <= s <= 97_000 else -170.0, reward_max=-0.2) for s in range(1000, 100_001, 1000)]
+    assert "95000 to 97000 env steps); peak 30 against -17.2" in cell_overestimation({"train_metrics": rising})
+
+
+def test_a_critic_still_coming_down_to_a_fixed_point_below_zero_is_not_an_overestimate():
+    """On a reward of -3 every step (the committed milder-clip reach-v3 probe of core 4) the critic starts near 0 and
+    falls to about -300 more slowly than the bound falls with the temperature: above the bound, but falling."""
+    from ifobench.harness.health import cell_overestimation
+
+    cell = committed("ebm-ifo@milder-clip/reach-v3/seed-0")
+    assert cell_divergence(cell) is None and cell_overestimation(cell) is None
+    falling = [_known(s, -3.0 * s / 1000.0, reward_max=-3.0) for s in range(1000, 100_001, 1000)]
+    assert cell_overestimation({"train_metrics": falling}) is None  # above the bound of -297 throughout
+    assert critic_divergence(falling) is None

@@ -15,7 +15,13 @@ at most |A| log 2 (the uniform one's). Signals read from every logged record aft
   temperature of the last ``ALPHA_WINDOW`` records (or the fixed one). Above ``FAR`` times the bound for the last
   ``SUSTAINED`` records and more, to the end of training, the critic counts as diverged; above the bound for
   ``SUSTAINED`` records in a row otherwise, it is **overestimated**: reported with where and by how much, not
-  marked diverged (SAC's critics overestimate, and come back, Fujimoto et al. 2018).
+  marked diverged (SAC's critics overestimate, and come back, Fujimoto et al. 2018). The overestimation test takes
+  r_max as logged, so a reward that is never positive (the energy family's) gets a bound below 0; the divergence
+  test takes it no lower than 0, so that ``FAR`` times the bound stays above the bound. An overestimate is a run
+  that peaks above the Q of each of the ``SUSTAINED`` records before it: a critic starts near 0, and on a reward
+  below 0 it comes down to its fixed point more slowly than the bound falls with the temperature (ebm-ifo's
+  milder-clip reach-v3 probe on core 4: every reward -3, Q max -64 at 10k and -250 at 100k, noisy by about 20 from
+  one record to the next, against a bound of -238 from 25k), so it is above the bound while falling, not rising.
 - **Q scale, where it is not**: the policy's soft Q, ``-actor_loss - alpha * entropy``, above the bound with
   r_max the largest |mean batch reward| logged and alpha_max counting the initial temperature. This is loose (the
   batch mean is far below the largest reward, and the initial temperature is far above the late ones), so it only
@@ -109,29 +115,42 @@ def _records(train_metrics: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [m for m in train_metrics if all(k in m for k in REQUIRED)]
 
 
+def _q(m: dict[str, Any]) -> float:
+    return m["q_max"] if "q_max" in m else -m["actor_loss"] - m["alpha"] * m["entropy"]
+
+
 def _range_runs(records: list[dict[str, Any]], gamma: float, fixed_alpha: float | None, reward_scale: float | None,
-                factor: float = 1.0) -> list[list[tuple[dict[str, Any], float, float]]] | None:
+                factor: float = 1.0, r_floor: float = -math.inf,
+                rising: bool = False) -> list[list[tuple[dict[str, Any], float, float]]] | None:
     """Runs of at least ``SUSTAINED`` records whose largest Q is above ``factor`` times the bound, each a list of
-    (record, Q, bound); None when the reward's largest value is not known."""
+    (record, Q, bound), with the reward's largest value taken no lower than ``r_floor``; with ``rising``, only runs
+    that peak above the Q of each of the ``SUSTAINED`` records before them. None when the reward's largest value is
+    not known."""
     if not any("reward_max" in m for m in records) and reward_scale is None:
         return None
-    runs, current, r_max = [], [], 0.0
+    runs, current, r_max = [], [], r_floor
+
+    def close(i: int) -> None:
+        start = i - len(current)
+        before = max((_q(m) for m in records[max(0, start - SUSTAINED): start]), default=-math.inf)
+        if len(current) >= SUSTAINED and (not rising or max(q for _, q, _ in current) > before):
+            runs.append(list(current))
+        current.clear()
+
     for i, m in enumerate(records):
-        r_max = max(r_max, m.get("reward_max", 0.0), META_WORLD_REWARD_MAX * (reward_scale or 0.0))
-        if m.get("env_steps", 0) <= WARMUP_STEPS:
+        r_max = max(r_max, m.get("reward_max", -math.inf),
+                    META_WORLD_REWARD_MAX * reward_scale if reward_scale is not None else -math.inf)
+        if m.get("env_steps", 0) <= WARMUP_STEPS or r_max == -math.inf:
             continue
         window = records[max(0, i - ALPHA_WINDOW + 1): i + 1]
         alpha = fixed_alpha if fixed_alpha is not None else max(w["alpha"] for w in window)
         bound = (r_max + alpha * ACT_DIM * math.log(2.0)) / (1.0 - gamma)
-        q = m["q_max"] if "q_max" in m else -m["actor_loss"] - m["alpha"] * m["entropy"]
+        q = _q(m)
         if q > factor * bound:
             current.append((m, q, bound))
             continue
-        if len(current) >= SUSTAINED:
-            runs.append(current)
-        current = []
-    if len(current) >= SUSTAINED:
-        runs.append(current)
+        close(i)
+    close(len(records))
     return runs
 
 
@@ -140,7 +159,7 @@ def critic_overestimation(train_metrics: list[dict[str, Any]], gamma: float = 0.
     """None unless the critics' largest Q was above the bound the reward allows for ``SUSTAINED`` records in a row
     without the cell counting as diverged; then one line saying where and by how much."""
     records = _records(train_metrics)
-    runs = _range_runs(records, gamma, fixed_alpha, reward_scale) if records else None
+    runs = _range_runs(records, gamma, fixed_alpha, reward_scale, rising=True) if records else None
     if not runs or critic_divergence(train_metrics, gamma, fixed_alpha=fixed_alpha, reward_scale=reward_scale):
         return None
     out = [x for run in runs for x in run]
@@ -160,7 +179,7 @@ def critic_divergence(train_metrics: list[dict[str, Any]], gamma: float = 0.99, 
     records = _records(train_metrics)
     if not records:
         return None
-    runs = _range_runs(records, gamma, fixed_alpha, reward_scale, FAR)
+    runs = _range_runs(records, gamma, fixed_alpha, reward_scale, FAR, r_floor=0.0)
     if runs and runs[-1][-1][0] is records[-1]:
         m, q, bound = max(runs[-1], key=lambda x: x[1])
         return (f"Q max over {FAR:g}x the bound the reward allows from {runs[-1][0][0]['env_steps']} env steps to the "
