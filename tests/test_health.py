@@ -142,8 +142,22 @@ def test_a_critic_still_coming_down_to_a_fixed_point_below_zero_is_not_an_overes
     falls to about -300 more slowly than the bound falls with the temperature: above the bound, but falling."""
     from ifobench.harness.health import cell_overestimation
 
-    cell = committed("ebm-ifo@milder-clip/reach-v3/seed-0")
+    cell = committed("ebm-ifo@milder-clip/reach-v3/seed-0 (core 4)")
     assert cell_divergence(cell) is None and cell_overestimation(cell) is None
     falling = [_known(s, -3.0 * s / 1000.0, reward_max=-3.0) for s in range(1000, 100_001, 1000)]
     assert cell_overestimation({"train_metrics": falling}) is None  # above the bound of -297 throughout
     assert critic_divergence(falling) is None
+
+
+def test_where_the_q_range_is_known_a_growing_td_error_with_q_inside_it_is_not_divergence():
+    """The committed milder-clip reach-v3 probe on core 5: every replayed reward exactly -3 (the clip) for 45k steps,
+    so the critic's TD error had a median of 0.0017; then unclipped rewards, a TD error of 0.17, and a Q max rising
+    from -244 to -92 inside its bound. The TD test, made for cells whose bound is not known, read it as divergence."""
+    from ifobench.harness.health import cell_overestimation
+
+    cell = committed("ebm-ifo@milder-clip/reach-v3/seed-0 (core 5)")
+    assert cell_divergence(cell) is None and cell_overestimation(cell) is None
+    unknown = copy.deepcopy(cell["train_metrics"])
+    for m in unknown:
+        m.pop("reward_max", None), m.pop("q_max", None)
+    assert cell_divergence({"train_metrics": unknown}).startswith("critic loss 0.171, over 100x its earlier median")

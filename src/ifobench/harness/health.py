@@ -5,10 +5,13 @@ For SAC (Haarnoja et al. 2018) with reward r and temperature alpha, the soft val
 ``Q(s, a) <= (r_max + alpha_max |A| log 2) / (1 - gamma)``: the entropy of a tanh-squashed policy on [-1, 1]^|A| is
 at most |A| log 2 (the uniform one's). Signals read from every logged record after warm-up:
 
-- **TD error growth**: the critic loss (``1/2 sum_i E[(Q_i - y)^2]`` over two critics, the mean squared TD
-  error) above ``LOSS_GROWTH`` times the median of the cell's earlier records after warm-up, ``SUSTAINED`` records
-  in a row. A TD error is a one-step quantity: a fitted critic's stays near its own level, a diverging one's grows
-  with its Q values.
+- **TD error growth**, where the reward's largest value is not known: the critic loss (``1/2 sum_i E[(Q_i - y)^2]``
+  over two critics, the mean squared TD error) above ``LOSS_GROWTH`` times the median of the cell's earlier records
+  after warm-up, ``SUSTAINED`` records in a row. A TD error is a one-step quantity: a fitted critic's stays near its
+  own level, a diverging one's grows with its Q values. It also grows when the reward's spread does, so where the Q
+  range below is known it is not used: ebm-ifo's milder-clip reach-v3 probe on core 5 saw a reward of exactly -3 on
+  every replayed step for 45k steps (TD error median 0.0017), then unclipped rewards (TD error 0.17) with its Q max
+  rising from -244 to -92, inside its bound.
 - **Q range, where the reward's largest value is known** (a cell that logs each batch's ``reward_max``, or one
   whose reward is Meta-World's scaled by ``reward_scale``: Meta-World's rewards lie in [0, 10]): the largest Q the
   critics give a replayed (s, a) (``q_max``, else the policy's soft Q) above the bound, with alpha_max the largest
@@ -184,6 +187,8 @@ def critic_divergence(train_metrics: list[dict[str, Any]], gamma: float = 0.99, 
         m, q, bound = max(runs[-1], key=lambda x: x[1])
         return (f"Q max over {FAR:g}x the bound the reward allows from {runs[-1][0][0]['env_steps']} env steps to the "
                 f"end of training (peak {q:.3g} against {bound:.3g} at {m['env_steps']})")
+    if runs is not None:
+        return None  # the Q range is the direct test; the TD error's growth also measures a change of the reward's spread
     r_max = max(abs(m["reward"]) for m in records)
     alpha_max = fixed_alpha if fixed_alpha is not None else max(init_alpha, *(m["alpha"] for m in records))
     q_bound = (r_max + alpha_max * ACT_DIM * math.log(2.0)) / (1.0 - gamma)
