@@ -198,7 +198,7 @@ def critic_divergence(train_metrics: list[dict[str, Any]], gamma: float = 0.99, 
         if m.get("env_steps", 0) <= WARMUP_STEPS:
             continue
         q = -m["actor_loss"] - m["alpha"] * m["entropy"]
-        if runs is None and q > q_bound:
+        if q > q_bound:
             return f"soft Q {q:.3g} above the bound {q_bound:.3g} the reward allows at {m['env_steps']} env steps"
         if len(losses) >= MIN_HISTORY:
             median = statistics.median(losses)
