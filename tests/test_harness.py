@@ -449,6 +449,7 @@ def test_probes_run_each_variant_on_validation_goals_and_tabulate_them(tmp_path,
 
 
 def test_a_probe_that_wins_on_one_seed_is_adopted_only_if_its_mean_over_all_seeds_is_above_the_references():
+    """Also decided early: once no result of the unrun confirmation cells could change the verdict."""
     from ifobench.harness.probes import Probe, ProbePlan, _confirmation
 
     probe, reference = (Probe(name, "why", {}, None) for name in ("sharper", "base"))
@@ -466,10 +467,27 @@ def test_a_probe_that_wins_on_one_seed_is_adopted_only_if_its_mean_over_all_seed
     rates[("sharper", "reach-v3")] = [0.6, 0.1, 0.1]  # won on seed 0, lost on the mean
     assert _confirmation(probe, reference, plan, cell).endswith("reach-v3 0.27 against 0.30; door-open-v3 0.50 "
                                                                 "against 0.20. not adopted")
-    rates[("sharper", "door-open-v3")] = [0.5]
+    rates[("sharper", "door-open-v3")] = [0.5]  # reach's full means already rule it out
+    assert _confirmation(probe, reference, plan, cell).endswith(
+        "door-open-v3 0.50 against 0.20 (1 and 3 of 3 seeds). not adopted, decided with 2 cell(s) unrun: at success 1 "
+        "for the probe and 0 for the reference they would not lift its mean above on every task")
+    rates[("sharper", "reach-v3")] = [0.6, 0.2, 0.3]  # above on reach; door's two missing seeds could go either way
     assert _confirmation(probe, reference, plan, cell).endswith(
         "door-open-v3 0.50 against 0.20 (1 and 3 of 3 seeds). to confirm: "
         "`ifobench bench probe validation/probes/x.toml --confirm --only sharper base`")
+    rates[("sharper", "door-open-v3")] = [0.9, 0.9]  # (0.9 + 0.9 + 0) / 3 = 0.6 > 0.2 whatever seed 2 scores
+    assert _confirmation(probe, reference, plan, cell).endswith(
+        "door-open-v3 0.90 against 0.20 (2 and 3 of 3 seeds). **adopted**, decided with 1 cell(s) unrun: at success 0 "
+        "for the probe and 1 for the reference they would still leave its mean above on every task")
+    rates[("base", "door-open-v3")] = [0.1, 0.2]  # the reference's missing seed at 1 would make it 1.3 / 3 = 0.43
+    assert _confirmation(probe, reference, plan, cell).endswith("(2 and 2 of 3 seeds). **adopted**, decided with 2 "
+                                                                "cell(s) unrun: at success 0 for the probe and 1 for "
+                                                                "the reference they would still leave its mean above "
+                                                                "on every task")
+    rates[("base", "door-open-v3")] = [0.5, 0.6]  # 1.8 / 3 against at best 2.1 / 3: open
+    assert _confirmation(probe, reference, plan, cell).endswith("(2 and 2 of 3 seeds). to confirm: `ifobench bench "
+                                                                "probe validation/probes/x.toml --confirm --only "
+                                                                "sharper base`")
     rates[("sharper", "door-open-v3")] = []  # the other task not run yet: nothing to average, seed 0 to run first
     assert _confirmation(probe, reference, plan, cell).endswith(
         "door-open-v3 not run. to run first: `ifobench bench probe validation/probes/x.toml --only sharper base`, "
@@ -490,6 +508,23 @@ def test_a_bad_probe_file_is_refused_before_anything_runs(tmp_path, change, mess
     probe_file = tmp_path / "probes.toml"
     probe_file.write_text(PROBES.replace(change, broken).format(sub=_submission(tmp_path / "walker"), suite="x"))
     with pytest.raises(ProtocolError, match=re.escape(message)):
+        load_probes(probe_file)
+
+
+def test_after_a_winner_is_adopted_the_reference_unsets_it_and_stays_what_was_probed(tmp_path):
+    from ifobench.harness.errors import ProtocolError
+    from ifobench.harness.probes import load_probes
+
+    adopted = _submission(tmp_path / "walker", steps=20)  # the submission once "longer" was adopted into it
+    probe_file = tmp_path / "probes.toml"
+    probe_file.write_text(PROBES.replace('why = "the submission as it is"', 'unset = ["steps"]\nwhy = "as it was"')
+                          .format(sub=adopted, suite="x"))
+    base, longer = load_probes(probe_file).probes
+    assert base.submission.hyperparameters == {} and base.removed == ("steps",)
+    assert longer.submission.hyperparameters == {"steps": 20}
+    probe_file.write_text(probe_file.read_text().replace('unset = ["steps"]', 'unset = ["speed"]'))
+    with pytest.raises(ProtocolError, match=re.escape("probe 1 ('base'): field 'unset': the submission has no "
+                                                      "hyperparameter 'speed'")):
         load_probes(probe_file)
 
 

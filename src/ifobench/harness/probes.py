@@ -19,13 +19,17 @@ A probe file (``validation/probes/<family>.toml``) is written before any of its 
     why = "DAC's penalty form ..."
     set = { discriminator = { penalty_target = 1.0 } }
 
+Once a winner is adopted into the submission, the reference takes the change out again with ``unset`` (a list of
+dotted hyperparameter names, such as ``unset = ["energy.action_noise"]``), so that it stays what was probed.
+
 Each probe runs as the submission named ``<submission>@<probe>`` with ``set`` merged into its hyperparameters, through
 the same runner, into the validation results tree; ``probe_table`` writes what each probe scored beside the reference.
 Each cell's critic is checked as the leaderboard checks it (``harness.health``): a diverged one is marked † and its
 probe is not a winner, an overestimating one is marked °, with what was found listed under the table.
 A probe whose interval is above the reference's on a task and below it on none is a *winner*; with ``confirm_seeds``
 it is adopted only if, run on those seeds too (``bench probe --confirm``), its mean success over all the seeds is
-above the reference's on every task: a Wilson interval counts evaluation noise, not the spread between seeds.
+above the reference's on every task: a Wilson interval counts evaluation noise, not the spread between seeds. The
+verdict is given before the last confirmation cells have run when none of their results could change it.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ from ifobench.harness.results import REPO_ROOT, VALIDATION_DIR, made_with, read_
 from ifobench.harness.submission import Submission, load_submission
 from ifobench.harness.suite import Suite
 
-PROBE_KEYS = {"name", "why", "set"}
+PROBE_KEYS = {"name", "why", "set", "unset"}
 FILE_KEYS = {"submission", "suite", "tasks", "seeds", "confirm_seeds", "reference", "probe"}
 
 
@@ -54,6 +58,7 @@ class Probe:
     why: str
     changes: dict[str, Any]
     submission: Submission
+    removed: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,19 @@ def merged(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def without(base: dict[str, Any], dotted: str, where: str) -> dict[str, Any]:
+    """``base`` without the key ``dotted`` names (``"energy.action_noise"``), which it must have."""
+    out = copy.deepcopy(base)
+    *tables, key = dotted.split(".")
+    inner = out
+    for table in tables:
+        inner = inner.get(table) if isinstance(inner, dict) else None
+    if not isinstance(inner, dict) or key not in inner:
+        raise ProtocolError(f"{where}: field 'unset': the submission has no hyperparameter '{dotted}'")
+    del inner[key]
+    return out
+
+
 def load_probes(path: str | Path) -> ProbePlan:
     """Read and check a probe file: every probe names itself and says why, and its changed submission builds."""
     path = Path(path)
@@ -97,13 +115,16 @@ def load_probes(path: str | Path) -> ProbePlan:
         if not why.strip():
             raise ProtocolError(f"{where} ('{name}'): field 'why' must say why the probe is run")
         names.add(name)
-        variant = dataclasses.replace(base, name=f"{base.name}@{name}",
-                                      hyperparameters=merged(base.hyperparameters, changes))
+        hyperparameters = merged(base.hyperparameters, changes)
+        removed = tuple(entry.get("unset", list, []))
+        for dotted in removed:
+            hyperparameters = without(hyperparameters, dotted, f"{where} ('{name}')")
+        variant = dataclasses.replace(base, name=f"{base.name}@{name}", hyperparameters=hyperparameters)
         try:
             variant.make_method()  # a key the method does not have fails here, before anything runs
         except ProtocolError as e:
             raise ProtocolError(f"{where} ('{name}'): {e}") from None
-        probes.append(Probe(name, why.strip(), changes, variant))
+        probes.append(Probe(name, why.strip(), changes, variant, removed))
     reference = raw.get("reference", str)
     if reference not in names:
         raise ProtocolError(f"{path}: field 'reference': no probe is named '{reference}'")
@@ -140,9 +161,13 @@ def _interval(record: dict[str, Any]) -> tuple[float, float]:
 
 def _confirmation(probe: Probe, reference: Probe, plan: ProbePlan, cell) -> str:
     """The winner's mean success over all seeds against the reference's, per task, and whether it is adopted; until
-    every seed is in, the means of the seeds there are (with their counts) and the command that runs the rest."""
+    every seed is in, the means of the seeds there are (with their counts) and either the command that runs the rest
+    or, when no result of the missing cells can change it, the verdict: their worst case for the probe (success 0)
+    against their best for the reference (success 1) still puts it above on every task, or their best for the probe
+    and worst for the reference cannot lift it above on some task."""
     seeds = [*plan.seeds, *plan.confirm_seeds]
     parts, above, unrun, unconfirmed = [], True, False, False
+    decided_above, decided_below, missing = True, False, 0
     for task in plan.tasks:
         rates = []
         for who in (probe, reference):
@@ -156,12 +181,22 @@ def _confirmation(probe: Probe, reference: Probe, plan: ProbePlan, cell) -> str:
             continue
         means = [sum(r) / len(r) for r in rates]
         above &= means[0] > means[1]
-        counts = "" if all(len(r) == len(seeds) for r in rates) else \
-            f" ({len(rates[0])} and {len(rates[1])} of {len(seeds)} seeds)"
+        gaps = [len(seeds) - len(r) for r in rates]
+        missing += sum(gaps)
+        (probe_sum, reference_sum), n = (sum(r) for r in rates), len(seeds)
+        decided_above &= probe_sum / n > (reference_sum + gaps[1]) / n
+        decided_below |= (probe_sum + gaps[0]) / n <= reference_sum / n
+        counts = "" if not any(gaps) else f" ({len(rates[0])} and {len(rates[1])} of {len(seeds)} seeds)"
         parts.append(f"{task} {means[0]:.2f} against {means[1]:.2f}{counts}")
     if unrun:
         verdict = (f"to run first: `ifobench bench probe {_shown(plan.path)} --only {probe.name} {reference.name}`, "
                    "then confirm")
+    elif unconfirmed and decided_above:
+        verdict = (f"**adopted**, decided with {missing} cell(s) unrun: at success 0 for the probe and 1 for the "
+                   "reference they would still leave its mean above on every task")
+    elif unconfirmed and decided_below:
+        verdict = (f"not adopted, decided with {missing} cell(s) unrun: at success 1 for the probe and 0 for the "
+                   "reference they would not lift its mean above on every task")
     elif unconfirmed:
         verdict = (f"to confirm: `ifobench bench probe {_shown(plan.path)} --confirm --only {probe.name} "
                    f"{reference.name}`")
@@ -209,7 +244,9 @@ def probe_table(plan: ProbePlan, suite: Suite, results_dir: Path = VALIDATION_DI
         for task in plan.tasks:
             for seed in plan.seeds:
                 record, ref = cell(probe, task, seed), cell(reference, task, seed)
-                head = f"| {probe.name} | {_changes_text(probe.changes) or '-'} | {task} | {seed} |"
+                shown = ", ".join([_changes_text(probe.changes)] * bool(probe.changes)
+                                  + [f"`{key}` unset" for key in probe.removed])
+                head = f"| {probe.name} | {shown or '-'} | {task} | {seed} |"
                 if record is None:
                     lines.append(f"{head} not run | | |")
                     continue
