@@ -4,6 +4,7 @@ MuJoCo from a real cell's saved policy and must show that cell's recorded episod
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections.abc import Iterator
 from functools import partial
@@ -21,7 +22,7 @@ from ifobench.harness.runner import run_cell
 from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
 from ifobench.leaderboard import CLIPS_FOLDER, PAGE, build, load_clips
-from ifobench.leaderboard.clips import render_clip
+from ifobench.leaderboard.clips import check_clips, render_clip
 
 REPO = Path(__file__).resolve().parents[1]
 INSTALL = "apt-get install -y chromium chromium-driver"
@@ -89,6 +90,22 @@ def test_a_clip_is_only_rendered_from_the_policy_its_result_records(board, tmp_p
     with pytest.raises(ProtocolError, match="sha256 differs"):
         render_clip(copy / "seed-0.json", tmp_path / "clip.mp4")
     assert not list(tmp_path.glob("clip.*"))
+
+
+def test_a_clip_of_a_cell_trained_again_or_removed_since_is_refused(board, tmp_path):
+    results, board_copy = tmp_path / "results", tmp_path / "board"
+    shutil.copytree(board.parent / "results", results)
+    shutil.copytree(board, board_copy)
+    expert = results / "page" / "expert" / "reach-v3" / "seed-0.json"
+    record = json.loads(expert.read_text())
+    [name] = record["checkpoint"]["files"]
+    record["checkpoint"]["files"][name] = "0" * 64  # as a re-trained cell's result would record another policy
+    expert.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"expert-reach-v3\.json: shows another policy than .* records"):
+        check_clips(load_clips(board_copy / CLIPS_FOLDER), results, board_copy / CLIPS_FOLDER)
+    expert.unlink()
+    with pytest.raises(ValueError, match="its cell has no result"):
+        build(results, board_copy / "README.md")
 
 
 @pytest.fixture(scope="module")

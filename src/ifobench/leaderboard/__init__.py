@@ -13,7 +13,7 @@ from pathlib import Path
 from ifobench.data.atomic import write_text_atomic
 from ifobench.harness.results import REPO_ROOT
 from ifobench.leaderboard.cells import load_cells, load_comparisons, load_explanations, make_suite
-from ifobench.leaderboard.clips import CLIPS_FOLDER, load_clips
+from ifobench.leaderboard.clips import CLIPS_FOLDER, check_clips, load_clips
 from ifobench.leaderboard.markdown import render
 from ifobench.leaderboard.page import PAGE
 from ifobench.leaderboard.page import render as render_page
@@ -94,5 +94,6 @@ def build(results_dir: Path, out: Path, baselines: Path | None = None, compariso
     write_text_atomic(out, render(stats, label, written, PLOTS_FOLDER, explained))
     if page:
         clips = load_clips(out.parent / CLIPS_FOLDER)
+        check_clips(clips, results_dir, out.parent / CLIPS_FOLDER)
         write_text_atomic(out.parent / PAGE, render_page(stats, label, written, PLOTS_FOLDER, clips, explained))
     return out

@@ -57,6 +57,8 @@ class Clip:
     """per goal, the first step with ``info["success"]`` in the rendered episode, or None within ``steps``"""
     recorded_first_success: list[int | None]
     """per goal, the result's own ``first_success_step`` over the whole horizon"""
+    policy_sha256: dict[str, str]
+    """the sha256 of each file of the saved policy shown, as its result records them"""
 
 
 def load_clips(folder: Path) -> list[Clip]:
@@ -72,6 +74,19 @@ def load_clips(folder: Path) -> list[Clip]:
             raise ValueError(f"{sidecar}: field 'video': no file '{clip.video}' beside it")
         clips.append(clip)
     return clips
+
+
+def check_clips(clips: list[Clip], results_dir: Path, folder: Path) -> None:
+    """Refuse a clip whose cell has no result under ``results_dir`` any more, or whose result records another saved
+    policy than the one the clip shows (the cell was trained again since it was rendered)."""
+    for clip in clips:
+        sidecar = folder / Path(clip.video).with_suffix(".json")
+        result = Path(results_dir) / clip.suite / clip.submission / clip.task / f"seed-{clip.seed}.json"
+        if not result.is_file():
+            raise ValueError(f"{sidecar}: its cell has no result {result}; remove the clip")
+        if json.loads(result.read_text())["checkpoint"]["files"] != clip.policy_sha256:
+            raise ValueError(f"{sidecar}: shows another policy than {result} records (sha256 differs); render it "
+                             f"again (ifobench leaderboard render {result} --out {folder / clip.video}) or remove it")
 
 
 def _saved_policy(path: Path, baselines: Path) -> tuple[dict[str, Any], PolicyRef]:
@@ -177,7 +192,8 @@ def render_clip(result: Path, out: Path, goals: int = 1, steps: int | None = Non
     clip = Clip(video=out.name, suite=record["suite"]["name"], submission=record["submission"]["name"],
                 task=record["task"], seed=record["seed"], goal_seed=record["evaluation"]["goal_seed"],
                 goals=order[:goals], steps=steps, fps=FPS, first_success=first,
-                recorded_first_success=[e["first_success_step"] for e in recorded[:goals]])
+                recorded_first_success=[e["first_success_step"] for e in recorded[:goals]],
+                policy_sha256=dict(record["checkpoint"]["files"]))
     write_bytes_atomic(out, encode_mp4(frames))
     write_json_atomic(out.with_suffix(".json"), asdict(clip))
     return clip
