@@ -104,8 +104,10 @@ def test_a_clip_of_a_cell_trained_again_or_removed_since_is_refused(board, tmp_p
     with pytest.raises(ValueError, match=r"expert-reach-v3\.json: shows another policy than .* records"):
         check_clips(load_clips(board_copy / CLIPS_FOLDER), results, board_copy / CLIPS_FOLDER)
     expert.unlink()
+    before = {p: p.read_bytes() for p in board_copy.rglob("*") if p.is_file()}
     with pytest.raises(ValueError, match="its cell has no result"):
         build(results, board_copy / "README.md")
+    assert {p: p.read_bytes() for p in board_copy.rglob("*") if p.is_file()} == before  # nothing written
 
 
 @pytest.fixture(scope="module")

@@ -85,6 +85,8 @@ def build(results_dir: Path, out: Path, baselines: Path | None = None, compariso
     cells = load_cells(results_dir, baselines)
     suites = dict.fromkeys(c.suite for c in cells)
     stats = [summarise(make_suite(s, [c for c in cells if c.suite == s]), pairs) for s in suites]
+    clips = load_clips(out.parent / CLIPS_FOLDER) if page else []
+    check_clips(clips, results_dir, out.parent / CLIPS_FOLDER)  # before anything is written
     written = []
     if plots:
         from ifobench.leaderboard.plots import render as render_plots
@@ -93,7 +95,5 @@ def build(results_dir: Path, out: Path, baselines: Path | None = None, compariso
     label = _label(results_dir)
     write_text_atomic(out, render(stats, label, written, PLOTS_FOLDER, explained))
     if page:
-        clips = load_clips(out.parent / CLIPS_FOLDER)
-        check_clips(clips, results_dir, out.parent / CLIPS_FOLDER)
         write_text_atomic(out.parent / PAGE, render_page(stats, label, written, PLOTS_FOLDER, clips, explained))
     return out
