@@ -183,9 +183,9 @@ def _confirmation(probe: Probe, reference: Probe, plan: ProbePlan, cell) -> str:
         above &= means[0] > means[1]
         gaps = [len(seeds) - len(r) for r in rates]
         missing += sum(gaps)
-        (probe_sum, reference_sum), n = (sum(r) for r in rates), len(seeds)
-        decided_above &= probe_sum / n > (reference_sum + gaps[1]) / n
-        decided_below |= (probe_sum + gaps[0]) / n <= reference_sum / n
+        probe_sum, reference_sum = (sum(r) for r in rates)  # over the same seed count, sums order as means do
+        decided_above &= probe_sum > reference_sum + gaps[1]
+        decided_below |= probe_sum + gaps[0] <= reference_sum
         counts = "" if not any(gaps) else f" ({len(rates[0])} and {len(rates[1])} of {len(seeds)} seeds)"
         parts.append(f"{task} {means[0]:.2f} against {means[1]:.2f}{counts}")
     if unrun:
