@@ -17,17 +17,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
-import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from ifobench.harness.submission import load_submission
 from ifobench.rl import SACConfig
-from ifobench.rl.diffusion_discriminator import DIFOConfig, DiffusionDiscriminator
-from ifobench.rl.discriminator import AdversarialReward, DiscriminatorConfig
-from ifobench.rl.energy import EnergyConfig, EnergyReward
+from ifobench.rl.diffusion_discriminator import DiffusionDiscriminator
+from ifobench.rl.discriminator import AdversarialReward
+from ifobench.rl.energy import EnergyReward
 from ifobench.rl.replay import ReplayBuffer
 from ifobench.rl.sac import SACAgent
 
@@ -66,12 +66,12 @@ def main() -> None:
     print(f"one thread, batch {BATCH}; SAC update {sac_ms:.1f} ms")
     print(f"{'method':8s} {'width':>9s} {'D step ms':>10s} {'reward ms':>10s} {'step ms':>8s}   256x256 / own")
     for method in ("gail", "gaifo", "amp", "airl"):
-        table = tomllib.loads((BASELINES / method / "submission.toml").read_text())["hyperparameters"]["discriminator"]
-        own = tuple(table["hidden"])
+        own_config = load_submission(BASELINES / method).make_method().discriminator_config
+        own = own_config.hidden
         widths: dict[tuple[int, ...], list[tuple[float, float]]] = {(256, 256): [], own: []}
         for _ in range(args.rounds):
             for hidden in widths:
-                config = DiscriminatorConfig(**{**table, "hidden": hidden})
+                config = dataclasses.replace(own_config, hidden=hidden)
                 model = AdversarialReward(config, expert, OBS, ACT, seed=0)
                 model.bind(agent, replay)
                 widths[hidden].append((seconds(lambda: model.update(batch, 0), args.repeats),
@@ -85,8 +85,7 @@ def main() -> None:
             print(f"{method:8s} {label:>9s} {update_ms:10.1f} {reward_ms:10.1f} {steps[hidden]:8.1f}{ratio}")
     print(f"{'method':8s} {'width':>9s} {'reward ms':>10s} {'step / SAC update':>18s} {'pre-training s':>15s}")
     for method in ("ebm-ifo", "ndi"):
-        table = tomllib.loads((BASELINES / method / "submission.toml").read_text())["hyperparameters"]["energy"]
-        config = EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+        config = load_submission(BASELINES / method).make_method().energy_config
         model = EnergyReward(dataclasses.replace(config, steps=20), expert, OBS, ACT, seed=0)
         pretrain_s = model.pretrain()["pretrain_seconds"] / 20 * config.steps
         model.bind(agent, replay)
@@ -109,8 +108,7 @@ def difo_cost(expert: list[dict[str, torch.Tensor]], agent: SACAgent, batch: dic
     """DIFO's diffusion discriminator at the released code's size and scaled ones, with the submission's own
     settings last: the cost per env step is the SAC update + one D step per ``update_every`` + the reward, each
     timed in the same round as a SAC update so that the ratio holds under changing load."""
-    table = tomllib.loads((BASELINES / "difo" / "submission.toml").read_text())["hyperparameters"]["discriminator"]
-    own = DIFOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+    own = load_submission(BASELINES / "difo").make_method().discriminator_config
     sizes = {**DIFO_SIZES, "submission.toml": {"hidden": own.hidden, "embedding": own.embedding,
                                                "update_every": own.update_every}}
     print(f"{'difo':22s} {'params':>9s} {'SAC ms':>7s} {'D step ms':>10s} {'reward ms':>10s} {'per env step ms':>16s} "

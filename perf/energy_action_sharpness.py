@@ -17,9 +17,9 @@ whether that keeps the reward off its clip for actions near the expert's.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import tempfile
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +27,9 @@ import torch
 
 from ifobench.data import load_demos
 from ifobench.harness.runner import demo_recipe, ensure_demos
+from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
-from ifobench.rl.energy import EnergyConfig, EnergyReward
+from ifobench.rl.energy import EnergyReward
 from ifobench.rl.imitation import expert_trajectories
 from ifobench.rl.sac import SACPolicy
 
@@ -45,10 +46,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
-    table = tomllib.loads((REPO / "baselines" / "ndi" / "submission.toml").read_text())["hyperparameters"]["energy"]
+    config = load_submission(REPO / "baselines" / "ndi").make_method().energy_config
     if args.action_noise is not None:
-        table["action_noise"] = args.action_noise
-    config = EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+        config = dataclasses.replace(config, action_noise=args.action_noise)
     with tempfile.TemporaryDirectory() as cache:
         dataset, _ = ensure_demos(demo_recipe(suite, args.task, with_actions=True), Path(cache))
         demos = load_demos(dataset, with_actions=True)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import tomllib
 from pathlib import Path
 
 import mujoco
@@ -33,8 +32,9 @@ import torch
 from ifobench.data import load_demos
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
 from ifobench.harness.runner import demo_recipe, ensure_demos
+from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
-from ifobench.rl.energy import EnergyConfig, EnergyReward
+from ifobench.rl.energy import EnergyReward
 from ifobench.rl.imitation import expert_trajectories
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,8 +44,7 @@ DRAWS = 4
 
 def energy_reward(submission: str, suite, task: str, cache: Path) -> tuple[EnergyReward, str]:
     """The submission's energy reward, pre-trained on the demos it is given (with actions only for (s, a))."""
-    table = tomllib.loads((REPO / "baselines" / submission / "submission.toml").read_text())["hyperparameters"]
-    config = EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table["energy"].items()})
+    config = load_submission(REPO / "baselines" / submission).make_method().energy_config
     with_actions = config.features == "sa"
     dataset, _ = ensure_demos(demo_recipe(suite, task, with_actions=with_actions), cache)
     reward = EnergyReward(config, expert_trajectories(load_demos(dataset, with_actions=with_actions), with_actions),

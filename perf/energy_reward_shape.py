@@ -23,10 +23,10 @@ towards the goal at all, before any probe costs an RL run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ from ifobench.data import load_demos
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
 from ifobench.harness.probes import load_probes
 from ifobench.harness.runner import demo_recipe, ensure_demos
+from ifobench.harness.submission import load_submission
 from ifobench.harness.suite import load_suite
 from ifobench.rl.energy import EnergyConfig, EnergyReward
 from ifobench.rl.imitation import expert_trajectories
@@ -54,10 +55,6 @@ def rollout(env: MetaWorldTask, goal: int, act) -> np.ndarray:
         obs, *_ = env.step(act(obs))
         states.append(obs)
     return np.array(states)
-
-
-def energy_config(table: dict) -> EnergyConfig:
-    return EnergyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
 
 
 def pretrained(config: EnergyConfig, demos) -> tuple[EnergyReward, str]:
@@ -127,16 +124,15 @@ def main() -> None:
         print(f"{'goal':>4s} " + " ".join(f"{name[:7]:>7s}" for name in policies)
               + "   slow reacher's reward at " + " ".join(f"{100 * d:4.1f}cm" for d in DISTANCES) + "   rank corr")
         for probe in plan.probes:
-            config = energy_config(probe.submission.hyperparameters["energy"])
+            config = probe.submission.make_method().energy_config
             reward, trained = pretrained(config, demos)
             print(f"# {probe.name}: {trained}")
             print("\n".join(probe_lines(reward, env, args.goals, policies)), flush=True)
         return
 
-    table = tomllib.loads((BASELINES / "ebm-ifo" / "submission.toml").read_text())["hyperparameters"]["energy"]
-    config = energy_config(table)
+    config = load_submission(BASELINES / "ebm-ifo").make_method().energy_config
     if args.steps:
-        config = EnergyConfig(**{**config.__dict__, "steps": args.steps})
+        config = dataclasses.replace(config, steps=args.steps)
     reward, trained = pretrained(config, demos)
     print(f"{args.task}: energy pre-trained on {demos.num_episodes} demos, {trained}")
     marks = list(range(0, HORIZON, 50))
