@@ -59,3 +59,22 @@ def test_difo_runs_a_cell_on_state_only_demos(tmp_path: Path):
                       "reach-v3", 0, results_dir=tmp_path / "res", cache=tmp_path / "cache")
     assert record["env_steps"] == record["budget"] == 600 and not record["dataset"]["recipe"]["keep_actions"]
     assert {"disc_loss", "diffusion_loss", "critic_loss", "reward"} <= set(record["train_metrics"][-1])
+
+
+def test_both_labels_in_one_pass_give_each_row_its_own_loss():
+    """``label_losses`` draws t and eps for every (row, label) and sends both labels through the network at once;
+    each loss equals the network's loss on that row and label alone, with the same draws."""
+    model = DiffusionDiscriminator(SMALL, gaussian_trajectories(1.0, 2, 20, seed=0), 3, 2, seed=0)
+    s, s_next = torch.randn(10, 3), torch.randn(10, 3)
+    draws = torch.Generator().set_state(model.generator.get_state())
+    with torch.no_grad():
+        loss_0, loss_1 = model.label_losses(s, s_next, (250, 750))
+        t = torch.randint(250, 750, (20,), generator=draws)
+        eps = torch.randn((20, 3), generator=draws)
+        for label, fused in ((0, loss_0), (1, loss_1)):
+            for row in range(10):
+                k = label * 10 + row
+                abar = model.alpha_bar[t[k]]
+                x_t = abar.sqrt() * model._normalise(s_next[row]) + (1 - abar).sqrt() * eps[k]
+                alone = model.net(x_t[None], t[k][None], torch.tensor([label]), model._normalise(s[row])[None])
+                torch.testing.assert_close(fused[row], (alone[0] - eps[k]).square().mean(), rtol=1e-5, atol=1e-6)

@@ -149,43 +149,45 @@ class DiffusionDiscriminator:
     def _normalise(self, x: torch.Tensor) -> torch.Tensor:
         return 2 * (x - self.low) / (self.high - self.low) - 1
 
-    def denoising_loss(self, s: torch.Tensor, s_next: torch.Tensor, label: int, t_range: tuple[int, int]) -> torch.Tensor:
-        """``L_label(s, s')`` per transition, with its own t and eps drawn from the model's generator."""
+    def label_losses(self, s: torch.Tensor, s_next: torch.Tensor,
+                     t_range: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(L_0(s, s'), L_1(s, s'))`` per transition, a fresh t and eps for each row and label drawn from the
+        model's generator; both labels go through the network in one batched pass."""
         n = len(s)
-        t = torch.randint(*t_range, (n,), generator=self.generator)
-        eps = torch.randn(s_next.shape, generator=self.generator)
+        t = torch.randint(*t_range, (2 * n,), generator=self.generator)
+        eps = torch.randn((2 * n, s_next.shape[1]), generator=self.generator)
         abar = self.alpha_bar[t][:, None]
-        x_t = abar.sqrt() * self._normalise(s_next) + (1 - abar).sqrt() * eps
-        labels = torch.full((n,), label, dtype=torch.long)
-        return (self.net(x_t, t, labels, self._normalise(s)) - eps).square().mean(-1)
+        x_t = abar.sqrt() * self._normalise(s_next).repeat(2, 1) + (1 - abar).sqrt() * eps
+        labels = (torch.arange(2 * n) >= n).long()
+        losses = (self.net(x_t, t, labels, self._normalise(s).repeat(2, 1)) - eps).square().mean(-1)
+        return losses[:n], losses[n:]
 
     def logit(self, s: torch.Tensor, s_next: torch.Tensor, t_range: tuple[int, int]) -> torch.Tensor:
         """``k (L_0 - L_1)``: positive where the transition looks like the expert's."""
-        return self.config.logit_scale * (self.denoising_loss(s, s_next, 0, t_range)
-                                          - self.denoising_loss(s, s_next, 1, t_range))
+        agent_loss, expert_loss = self.label_losses(s, s_next, t_range)
+        return self.config.logit_scale * (agent_loss - expert_loss)
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:
-        """One step of ``mse_weight * diffusion loss on expert rows + bce_weight * BCE``."""
+        """One step of ``mse_weight * diffusion loss on expert rows + bce_weight * BCE``, expert and agent rows
+        under both labels in one forward pass."""
         c = self.config
         if step % c.update_every:
             return {}
         rows = torch.randint(len(self.expert_s), (c.batch_size,), generator=self.generator)
-        expert_s, expert_next = self.expert_s[rows], self.expert_next[rows]
-        agent_s, agent_next = batch["obs"][: c.batch_size], batch["next_obs"][: c.batch_size]
-        seen = torch.cat([expert_s, expert_next, agent_s, agent_next])
+        s = torch.cat([self.expert_s[rows], batch["obs"][: c.batch_size]])
+        s_next = torch.cat([self.expert_next[rows], batch["next_obs"][: c.batch_size]])
+        seen = torch.cat([s, s_next])
         self.low, self.high = torch.minimum(self.low, seen.min(0).values), torch.maximum(self.high, seen.max(0).values)
-        full = (0, c.timesteps)
-        expert_loss_1 = self.denoising_loss(expert_s, expert_next, 1, full)
-        expert_logit = c.logit_scale * (self.denoising_loss(expert_s, expert_next, 0, full) - expert_loss_1)
-        agent_logit = self.logit(agent_s, agent_next, full)
-        mse = expert_loss_1.sum() / (2 * c.batch_size)
-        logits = torch.cat([expert_logit, agent_logit])
-        bce = F.binary_cross_entropy_with_logits(logits, (torch.arange(len(logits)) < len(expert_logit)).float())
+        loss_0, loss_1 = self.label_losses(s, s_next, (0, c.timesteps))
+        logits = c.logit_scale * (loss_0 - loss_1)
+        is_expert = torch.arange(len(s)) < c.batch_size
+        mse = loss_1[is_expert].sum() / (2 * c.batch_size)
+        bce = F.binary_cross_entropy_with_logits(logits, is_expert.float())
         self.optimizer.zero_grad(set_to_none=True)
         (c.mse_weight * mse + c.bce_weight * bce).backward()
         self.optimizer.step()
         return {"disc_loss": float(bce.detach()), "diffusion_loss": float(2 * mse.detach()),
-                "expert_accuracy": float((expert_logit > 0).float().mean())}
+                "expert_accuracy": float((logits[is_expert] > 0).float().mean())}
 
     def reward(self, batch: Batch) -> torch.Tensor:
         return gail_reward(self.logit(batch["obs"], batch["next_obs"], self.config.reward_t))
