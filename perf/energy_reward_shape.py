@@ -3,15 +3,14 @@ trajectory, a random one, and a "hand to the goal, puck left behind" one, on val
 goals).
 
 Pre-trains the reward exactly as the submission does (its ``submission.toml`` energy table) on the suite's
-demonstrations of the task (built like the runner builds them: state-only, with actions for NDI's E(s, a)), then rolls
-out on the suite's validation
-goals: the scripted expert; uniform random actions; a "reacher" that moves the hand straight to the goal
-position without touching the puck, and a "noisy" reacher (Gaussian action noise of std 0.5, as a stochastic policy
-explores near a good path) (the risk the issue names: 82-91% of demo frames are the expert holding still
-at the goal, so a broad energy may reward "hand near the goal, object anywhere"); and, with ``--results``, the saved
-policies of committed cells. Prints the standardised reward (0 = the expert rows' mean energy, units of their std)
-every 50 steps, its episode mean, and the hand's distances to the goal position (obs[36:39]) and to the object
-(obs[4:7]: puck, handle or button) at the end.
+demonstrations of the task (built like the runner builds them: state-only, with actions for NDI's E(s, a)), then
+rolls out on the suite's validation goals: the scripted expert; uniform random actions; a "reacher" that moves the
+hand straight to the goal position without touching the puck, and a "noisy" reacher (Gaussian action noise of std
+0.5, as a stochastic policy explores near a good path) (the risk the issue names: 82-91% of demo frames are the
+expert holding still at the goal, so a broad energy may reward "hand near the goal, object anywhere"); and, with
+``--results``, the saved policies of committed cells. Prints the standardised reward (0 = the expert rows' mean
+energy, units of their std) every 50 steps, its episode mean, and the hand's distances to the goal position
+(obs[36:39]) and to the object (obs[4:7]: puck, handle or button) at the end.
 
 With ``--probes FILE`` (a probe file of the energy family) it pre-trains each probe's energy instead and prints one
 line per probe and goal: the episode means of the expert, random actions and the ``--results`` policies, and the
