@@ -17,14 +17,13 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
 from ifobench.harness.submission import load_submission
 from ifobench.rl.diffusion_discriminator import DiffusionDiscriminator
+from discriminator_cost import seconds  # perf/ is on sys.path when this script runs
 
 REPO = Path(__file__).resolve().parents[1]
 MODULE = "src/ifobench/rl/diffusion_discriminator.py"
@@ -40,14 +39,6 @@ def module_at(revision: str, directory: Path):
     sys.modules[path.stem] = module
     spec.loader.exec_module(module)
     return module
-
-
-def milliseconds(fn: Callable[[], object], repeats: int) -> float:
-    fn()
-    start = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    return 1000 * (time.perf_counter() - start) / repeats
 
 
 def main() -> None:
@@ -68,9 +59,9 @@ def main() -> None:
         times: dict[str, list[tuple[float, float]]] = {name: [] for name in models}
         for _ in range(args.rounds):
             for name, model in models.items():
-                step_ms = milliseconds(lambda: model.update(batch, 0), args.repeats)
+                step_ms = 1000 * seconds(lambda: model.update(batch, 0), args.repeats)
                 with torch.no_grad():
-                    reward_ms = milliseconds(lambda: model.reward(batch), args.repeats)
+                    reward_ms = 1000 * seconds(lambda: model.reward(batch), args.repeats)
                 times[name].append((step_ms, reward_ms))
     medians = {name: [statistics.median(column) for column in zip(*rows)] for name, rows in times.items()}
     print(f"difo discriminator {config.hidden} embedding {config.embedding}, D batch {config.batch_size} + "
