@@ -122,6 +122,8 @@ def test_diffusion_policy_runs_a_cell_and_evaluates_the_same_after_loading(tmp_p
     assert runs[0].shape == (10, 3, 4) and runs[0].dtype == np.float32
     assert np.array_equal(runs[0], runs[1]) and np.array_equal(runs[0], runs[2])
     assert not np.array_equal(runs[0][0], runs[0][8])  # a new chunk is planned after n_action_steps = 8
+    # planning from given states is the first chunk that acting planned (its queue starts with copies of the state)
+    assert np.array_equal(policy.plan(np.repeat(obs[:, None], 2, axis=1)), runs[0][:8].transpose(1, 0, 2))
     assert torch.get_default_dtype() == torch.float32  # acting in float64 leaves the caller's default alone
     (episode,) = run_group(policy, "reach-v3", 2027, [0])
     assert episode.goal == 0

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -48,6 +50,17 @@ NOISE_SEED = 0
 """seed of the sampling noise, drawn afresh at every ``reset``"""
 LOG_EVERY = 1000
 """training steps between logged losses"""
+
+
+@contextmanager
+def float64_default() -> Iterator[None]:
+    """torch's default dtype set to float64 for the block."""
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        yield
+    finally:
+        torch.set_default_dtype(default)
 
 
 @dataclass
@@ -209,20 +222,33 @@ class DiffusionHarnessPolicy:
         self.model.reset()
         self.noise = torch.Generator().manual_seed(NOISE_SEED)
 
+    def _features(self, states: np.ndarray) -> dict[str, torch.Tensor]:
+        s = self.stats
+        x = to_unit(torch.as_tensor(states, dtype=torch.float64), s["state_low"].double(), s["state_high"].double())
+        return {"observation.state": x[..., ROBOT], "observation.environment_state": x[..., ENVIRONMENT]}
+
+    def _in_action_units(self, action: torch.Tensor) -> np.ndarray:
+        low, high = self.stats["act_low"].double(), self.stats["act_high"].double()
+        return ((action + 1.0) / 2.0 * (high - low) + low).float().numpy()
+
+    def _noise(self, n: int, generator: torch.Generator) -> torch.Tensor:
+        return torch.randn((n, self.settings.horizon, self.act_dim), generator=generator, dtype=torch.float64)
+
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        s = self.stats
-        x = to_unit(torch.as_tensor(obs, dtype=torch.float64), s["state_low"].double(), s["state_high"].double())
-        batch = {"observation.state": x[:, ROBOT], "observation.environment_state": x[:, ENVIRONMENT]}
-        noise = torch.randn((len(obs), self.settings.horizon, self.act_dim), generator=self.noise, dtype=torch.float64)
-        default = torch.get_default_dtype()
-        torch.set_default_dtype(torch.float64)  # LeRobot builds its timestep embedding in the default dtype
-        try:
-            action = self.model.select_action(batch, noise=noise)
-        finally:
-            torch.set_default_dtype(default)
-        low, high = s["act_low"].double(), s["act_high"].double()
-        return ((action + 1.0) / 2.0 * (high - low) + low).float().numpy()
+        with float64_default():  # LeRobot builds its timestep embedding in the default dtype
+            action = self.model.select_action(self._features(obs), noise=self._noise(len(obs), self.noise))
+        return self._in_action_units(action)
+
+    @torch.no_grad()
+    def plan(self, history: np.ndarray) -> np.ndarray:
+        """The ``n_action_steps`` actions planned from state histories ``[N, n_obs_steps, 39]``, as ``act`` plans
+        them at a replanning step but without its queues and with the noise of a fresh ``reset``: for analysis
+        on given states (``perf/teacher_forced_actions.py``)."""
+        noise = self._noise(len(history), torch.Generator().manual_seed(NOISE_SEED))
+        with float64_default():
+            chunk = self.model.diffusion.generate_actions(self._features(history), noise=noise)
+        return self._in_action_units(chunk)
 
     def save(self, directory: str | Path) -> None:
         directory = Path(directory)

@@ -73,16 +73,29 @@ def _cell(record: dict, submission: Submission) -> str:
     return f"{submission.name} / {record['task']} / seed {record['seed']}"
 
 
-def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, workers: int) -> dict:
-    """The summary of a new evaluation of the cell's saved policy (its files checked against their recorded
-    sha256) on its recorded goals."""
+def checked_policy(record: dict, path: Path) -> Path:
+    """The saved policy folder of the result at ``path``, its files checked against their recorded sha256."""
+    policy = path.with_suffix(".policy")
     for name, digest in record["checkpoint"]["files"].items():
-        file = path.with_suffix(".policy") / name
-        if not file.is_file() or sha256_file(file) != digest:
-            raise ProtocolError(f"{file}: missing or not the policy this result recorded (sha256 differs)")
+        if not (policy / name).is_file() or sha256_file(policy / name) != digest:
+            raise ProtocolError(f"{policy / name}: missing or not the policy this result recorded (sha256 differs)")
+    return policy
+
+
+def saved_policy(path: Path, baselines: Path = BASELINES) -> tuple[dict, PolicyRef]:
+    """The result at ``path`` (checked for consistency) and a ``PolicyRef`` to its checked saved policy."""
+    record = load_checked_result(path)
+    policy = checked_policy(record, path)
+    module, qualname = policy_class(record, path)
+    return record, PolicyRef(module, qualname, str(policy), str(submission_folder(record, path, baselines)))
+
+
+def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, workers: int) -> dict:
+    """The summary of a new evaluation of the cell's saved policy (``checked_policy``) on its recorded goals."""
+    policy = checked_policy(record, path)
     recorded = record["evaluation"]
     module, qualname = policy_class(record, path)
-    ref = PolicyRef(module, qualname, str(path.with_suffix(".policy")), str(submission.folder))
+    ref = PolicyRef(module, qualname, str(policy), str(submission.folder))
     goals = [e["goal"] for e in recorded["episodes"]]
     return summarise(evaluate(ref, record["task"], recorded["goal_seed"], goals, workers, f"submission '{submission.name}'"))
 

@@ -13,14 +13,11 @@ import json
 import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ifobench.data.atomic import write_bytes_atomic, write_json_atomic
-from ifobench.data.provenance import sha256_file
-from ifobench.harness.check import policy_class, submission_folder
-from ifobench.harness.errors import ProtocolError
 
 if TYPE_CHECKING:
     from ifobench.harness.evaluate import PolicyRef
@@ -89,21 +86,6 @@ def check_clips(clips: list[Clip], results_dir: Path, folder: Path) -> None:
                              f"again (ifobench leaderboard render {result} --out {folder / clip.video}) or remove it")
 
 
-def _saved_policy(path: Path, baselines: Path) -> tuple[dict[str, Any], PolicyRef]:
-    """The result at ``path`` (checked for consistency) and a ``PolicyRef`` to its saved policy, whose files must
-    have the sha256 the result records."""
-    from ifobench.harness.evaluate import PolicyRef
-    from ifobench.harness.reproduce import load_checked_result
-
-    record = load_checked_result(path)
-    policy = path.with_suffix(".policy")
-    for name, digest in record["checkpoint"]["files"].items():
-        if not (policy / name).is_file() or sha256_file(policy / name) != digest:
-            raise ProtocolError(f"{policy / name}: missing or not the policy this result recorded (sha256 differs)")
-    module, qualname = policy_class(record, path)
-    return record, PolicyRef(module, qualname, str(policy), str(submission_folder(record, path, baselines)))
-
-
 def _frame(image: np.ndarray, succeeded: bool) -> np.ndarray:
     """Meta-World's 480 x 480 render (upside down from its cameras) as an upright ``SIZE`` x ``SIZE`` frame, framed
     in green once the episode has succeeded."""
@@ -170,12 +152,12 @@ def render_clip(result: Path, out: Path, goals: int = 1, steps: int | None = Non
     whole horizon by default), one episode after the other, into the MP4 ``out`` and its sidecar beside it."""
     from ifobench.envs import HORIZON
     from ifobench.harness.evaluate import GROUP_SIZE
-    from ifobench.harness.reproduce import BASELINES
+    from ifobench.harness.reproduce import BASELINES, saved_policy
 
     result, out = Path(result), Path(out)
     if out.suffix != ".mp4":
         raise ValueError(f"{out}: a clip is written as .mp4")
-    record, ref = _saved_policy(result, Path(baselines or BASELINES))
+    record, ref = saved_policy(result, Path(baselines or BASELINES))
     recorded = record["evaluation"]["episodes"]
     steps = HORIZON if steps is None else steps
     if not 1 <= goals <= len(recorded) or not 1 <= steps <= HORIZON:
