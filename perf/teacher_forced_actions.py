@@ -1,13 +1,16 @@
 """How well saved cloning policies fit the demonstrations' own actions, on the demonstrations' own states (teacher
 forced: no rollout, no compounding), by phase: before the object first moves, and after.
 
-For each committed result given (``--results``: ``diffusion-policy`` or ``bc`` policies of one task), predicts the
-action at every frame of the suite's demonstrations of the task, from the expert's states (Diffusion Policy: the
-first action it plans from states t-1 and t, ``DiffusionHarnessPolicy.plan``; BC: its action at s_t), and prints,
+For each committed result given (``--results``: ``diffusion-policy``, ``bc``, ``bco`` or ``diffusion-policy-ifo``
+policies of one task), predicts the action at every frame of the suite's demonstrations of the task, from the expert's
+states (Diffusion Policy: the first action it plans from states t-1 and t, ``DiffusionHarnessPolicy.plan``; BC: its
+action at s_t), and prints,
 per phase, the mean squared error against the expert's action per dimension (x, y, z, gripper), the share of frames
 whose x, y and z motion has the expert's sign (where the expert moves more than ``--still`` in that axis), and the
 same for the frames of the first ``--early`` steps of each episode. "Moved" is the object (obs[4:7]) 2 cm from
-where it started.
+where it started. For a policy saved with the inverse dynamics model that labelled its demonstrations (``bco``,
+``diffusion-policy-ifo``), a second line per phase scores those labels the same way (frames with a next frame only):
+what the policy was trained to imitate, against what the expert did.
 
     .venv/bin/python perf/teacher_forced_actions.py --results leaderboard/results/cpu/diffusion-policy/push-v3/seed-0.json \\
         leaderboard/results/cpu/bc/push-v3/seed-0.json
@@ -27,6 +30,7 @@ from ifobench.diffusion_policy import DiffusionHarnessPolicy
 from ifobench.harness.reproduce import saved_policy
 from ifobench.harness.runner import demo_recipe, ensure_demos
 from ifobench.harness.suite import load_suite
+from ifobench.inverse_dynamics import WithInverseDynamics
 
 OBJECT = slice(4, 7)
 MOVED = 0.02
@@ -35,6 +39,8 @@ MOVED = 0.02
 
 def predicted(policy, states: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
     """The policy's action at every frame from the expert's states (history clamped at each episode's start)."""
+    if isinstance(policy, WithInverseDynamics):
+        policy = policy.policy
     if isinstance(policy, DiffusionHarnessPolicy):
         n_obs = policy.settings.n_obs_steps
         rows = np.arange(len(states))[:, None] + np.arange(-n_obs + 1, 1)[None, :]
@@ -43,9 +49,20 @@ def predicted(policy, states: np.ndarray, episode_start: np.ndarray) -> np.ndarr
     return policy.act(states)
 
 
-def phase_lines(name: str, error: np.ndarray, sign_ok: np.ndarray, moving: np.ndarray, masks: dict) -> list[str]:
+def labels(model, states: np.ndarray, has_next: np.ndarray) -> np.ndarray:
+    """The inverse model's labels of the transitions (s_t, s_t+1); NaN where frame t has no next frame."""
+    out = np.full((len(states), model.config["act_dim"]), np.nan)
+    s = torch.as_tensor(states)
+    with torch.no_grad():
+        out[has_next] = model.label(s[has_next].float(), s[np.flatnonzero(has_next) + 1].float()).double().numpy()
+    return out
+
+
+def phase_lines(name: str, error: np.ndarray, actions: np.ndarray, moving: np.ndarray, masks: dict) -> list[str]:
+    sign_ok = np.sign(error[:, :3] + actions[:, :3]) == np.sign(actions[:, :3])
     lines = []
     for phase, mask in masks.items():
+        mask = mask & ~np.isnan(error).any(1)
         mse = (error[mask] ** 2).mean(0)
         signs = " ".join(f"{axis} {100 * sign_ok[mask & moving[:, k], k].mean():5.1f}%" for k, axis in enumerate("xyz"))
         lines.append(f"{name:26s} {phase:24s} {mask.sum():6d}  " + " ".join(f"{m:.4f}" for m in mse)
@@ -72,10 +89,12 @@ def main() -> None:
         demos = load_demos(dataset, with_actions=True)
     states, actions = demos.states.double().numpy(), demos.actions.numpy()
     episode_start = np.zeros(len(states), dtype=int)
+    has_next = np.ones(len(states), dtype=bool)
     moved_once = np.zeros(len(states), dtype=bool)
     for start, length in zip(demos.episode_starts.tolist(), demos.episode_lengths.tolist()):
         frames = slice(start, start + length)
         episode_start[frames] = start
+        has_next[start + length - 1] = False
         displaced = np.linalg.norm(states[frames, OBJECT] - states[start, OBJECT], axis=1)
         moved_once[frames] = np.maximum.accumulate(displaced > MOVED)
     t = np.arange(len(states)) - episode_start
@@ -89,10 +108,12 @@ def main() -> None:
     for record, ref in loaded:
         policy = ref.load()
         policy.reset()
-        error = predicted(policy, states, episode_start) - actions
-        sign_ok = np.sign(error[:, :3] + actions[:, :3]) == np.sign(actions[:, :3])
         name = f"{record['submission']['name']} seed {record['seed']}"
-        print("\n".join(phase_lines(name, error, sign_ok, moving, masks)), flush=True)
+        error = predicted(policy, states, episode_start) - actions
+        print("\n".join(phase_lines(name, error, actions, moving, masks)), flush=True)
+        if isinstance(policy, WithInverseDynamics):
+            error = labels(policy.inverse_dynamics, states, has_next) - actions
+            print("\n".join(phase_lines("  its labels", error, actions, moving, masks)), flush=True)
 
 
 if __name__ == "__main__":
