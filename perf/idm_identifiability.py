@@ -27,7 +27,8 @@ import torch
 
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
 from ifobench.harness.evaluate import GROUP_SIZE
-from ifobench.harness.reproduce import saved_policy
+from ifobench.harness.errors import ProtocolError
+from ifobench.harness.reproduce import saved_policies_of_one_task
 from ifobench.harness.suite import load_suite
 from ifobench.inverse_dynamics import WithInverseDynamics
 
@@ -93,11 +94,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
-    loaded = [saved_policy(path) for path in args.results]
-    tasks = {record["task"] for record, _ in loaded}
-    if len(tasks) != 1:
-        raise SystemExit(f"--results: give results of one task, not {sorted(tasks)}")
-    task = tasks.pop()
+    try:
+        task, loaded = saved_policies_of_one_task(args.results)
+    except ProtocolError as error:
+        raise SystemExit(f"--results: {error}")
     goals = list(range(args.goals))
     groups = [goals[i : i + GROUP_SIZE] for i in range(0, len(goals), GROUP_SIZE)]
     envs = [MetaWorldTask(task, suite.validation_goal_seed) for _ in range(GROUP_SIZE)]

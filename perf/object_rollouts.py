@@ -24,7 +24,8 @@ import torch
 
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
 from ifobench.harness.evaluate import GROUP_SIZE
-from ifobench.harness.reproduce import saved_policy
+from ifobench.harness.errors import ProtocolError
+from ifobench.harness.reproduce import saved_policies_of_one_task
 from ifobench.harness.suite import load_suite
 
 HAND, GRIPPER, OBJECT, GOAL = slice(0, 3), 3, slice(4, 7), slice(36, 39)
@@ -118,11 +119,10 @@ def main() -> None:
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
     goals = list(range(args.goals))
-    loaded = [saved_policy(path) for path in args.results]
-    tasks = {record["task"] for record, _ in loaded}
-    if len(tasks) != 1:
-        raise SystemExit(f"--results: give results of one task, not {sorted(tasks)}")
-    task = tasks.pop()
+    try:
+        task, loaded = saved_policies_of_one_task(args.results)
+    except ProtocolError as error:
+        raise SystemExit(f"--results: {error}")
     goal_seed = suite.validation_goal_seed if args.on == "validation" else suite.demos.seed
     print(f"{task}, {args.on} goals 0-{args.goals - 1} (goal seed {goal_seed}); "
           f"reached = hand within {args.near} m of the object, moved = object {args.moved} m from its start")

@@ -27,7 +27,8 @@ import torch
 
 from ifobench.data import load_demos
 from ifobench.diffusion_policy import DiffusionHarnessPolicy
-from ifobench.harness.reproduce import saved_policy
+from ifobench.harness.errors import ProtocolError
+from ifobench.harness.reproduce import saved_policies_of_one_task
 from ifobench.harness.runner import demo_recipe, ensure_demos
 from ifobench.harness.suite import load_suite
 from ifobench.inverse_dynamics import WithInverseDynamics
@@ -79,11 +80,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     suite = load_suite(args.suite)
-    loaded = [saved_policy(path) for path in args.results]
-    tasks = {record["task"] for record, _ in loaded}
-    if len(tasks) != 1:
-        raise SystemExit(f"--results: give results of one task, not {sorted(tasks)}")
-    task = tasks.pop()
+    try:
+        task, loaded = saved_policies_of_one_task(args.results)
+    except ProtocolError as error:
+        raise SystemExit(f"--results: {error}")
     with tempfile.TemporaryDirectory() as cache:
         dataset, _ = ensure_demos(demo_recipe(suite, task, with_actions=True), Path(cache))
         demos = load_demos(dataset, with_actions=True)

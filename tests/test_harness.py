@@ -657,3 +657,14 @@ def test_a_probe_whose_critic_diverged_is_marked_and_is_not_a_winner(tmp_path):
     table = probe_table(plan, suite, frozen)
     assert "| 1.00 [0.93, 1.00] † | **better** |" in row(table)
     assert "No probe is a winner yet" in table
+
+
+def test_saved_policies_of_one_task_names_the_task_or_the_mix():
+    from ifobench.harness.reproduce import saved_policies_of_one_task
+
+    results = REPO / "leaderboard" / "results" / "cpu" / "bc"
+    same = [results / "reach-v3" / "seed-0.json", results / "reach-v3" / "seed-1.json"]
+    task, loaded = saved_policies_of_one_task(same)
+    assert task == "reach-v3" and [record["seed"] for record, _ in loaded] == [0, 1]
+    with pytest.raises(ProtocolError, match=r"one task, not \['push-v3', 'reach-v3'\]"):
+        saved_policies_of_one_task(same + [results / "push-v3" / "seed-0.json"])

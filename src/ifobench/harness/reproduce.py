@@ -90,6 +90,16 @@ def saved_policy(path: Path, baselines: Path = BASELINES) -> tuple[dict, PolicyR
     return record, PolicyRef(module, qualname, str(policy), str(submission_folder(record, path, baselines)))
 
 
+def saved_policies_of_one_task(paths: list[Path]) -> tuple[str, list[tuple[dict, PolicyRef]]]:
+    """``saved_policy`` of each result at ``paths``, and the one task they share (analyses that compare policies on
+    one task's goals or demonstrations); a ``ProtocolError`` naming the tasks if there are several."""
+    loaded = [saved_policy(path) for path in paths]
+    tasks = sorted({record["task"] for record, _ in loaded})
+    if len(tasks) != 1:
+        raise ProtocolError(f"give results of one task, not {tasks}")
+    return tasks[0], loaded
+
+
 def _evaluate_saved_policy(record: dict, path: Path, submission: Submission, workers: int) -> dict:
     """The summary of a new evaluation of the cell's saved policy (``checked_policy``) on its recorded goals."""
     policy = checked_policy(record, path)
