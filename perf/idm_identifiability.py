@@ -46,7 +46,9 @@ def transitions(act, reset, envs: list[MetaWorldTask], goals: list[int], noise: 
         action = np.asarray(act(obs), dtype=np.float64)
         action = np.clip(action + noise * rng.standard_normal(action.shape), -1.0, 1.0).astype(np.float32)
         nxt = np.stack([env.step(action[i])[0] for i, env in enumerate(envs)])
-        s.append(obs.copy()), a.append(action), s_next.append(nxt)
+        s.append(obs.copy())
+        a.append(action)
+        s_next.append(nxt)
         obs = nxt
     by_episode = lambda x: np.stack(x, 1).reshape(-1, x[0].shape[-1])  # noqa: E731
     first = np.tile(np.arange(HORIZON) == 0, len(goals))
