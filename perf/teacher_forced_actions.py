@@ -30,12 +30,37 @@ from ifobench.diffusion_policy import DiffusionHarnessPolicy
 from ifobench.harness.errors import ProtocolError
 from ifobench.harness.reproduce import saved_policies_of_one_task
 from ifobench.harness.runner import demo_recipe, ensure_demos
-from ifobench.harness.suite import load_suite
+from ifobench.harness.suite import Suite, load_suite
 from ifobench.inverse_dynamics import WithInverseDynamics
 
 OBJECT = slice(4, 7)
 MOVED = 0.02
 """object displacement (m) that ends the reach phase"""
+
+
+def oracle_demos(suite, task: str):
+    """The suite's demonstrations of ``task`` with the expert's actions (converted in a temporary cache)."""
+    with tempfile.TemporaryDirectory() as cache:
+        dataset, _ = ensure_demos(demo_recipe(suite, task, with_actions=True), Path(cache))
+        return load_demos(dataset, with_actions=True)
+
+
+def frames_by_phase(demos, early: int) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Per frame: its episode's first frame and whether it has a next frame; and the phase masks (before the object
+    first moves, after, and the first ``early`` steps of each episode)."""
+    states = demos.states.double().numpy()
+    episode_start = np.zeros(len(states), dtype=int)
+    has_next = np.ones(len(states), dtype=bool)
+    moved_once = np.zeros(len(states), dtype=bool)
+    for start, length in zip(demos.episode_starts.tolist(), demos.episode_lengths.tolist()):
+        frames = slice(start, start + length)
+        episode_start[frames] = start
+        has_next[start + length - 1] = False
+        displaced = np.linalg.norm(states[frames, OBJECT] - states[start, OBJECT], axis=1)
+        moved_once[frames] = np.maximum.accumulate(displaced > MOVED)
+    t = np.arange(len(states)) - episode_start
+    masks = {"before the object moves": ~moved_once, "after": moved_once, f"first {early} steps": t < early}
+    return episode_start, has_next, masks
 
 
 def predicted(policy, states: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
@@ -71,6 +96,17 @@ def phase_lines(name: str, error: np.ndarray, actions: np.ndarray, moving: np.nd
     return lines
 
 
+def suite_and_saved_policies(args: argparse.Namespace) -> tuple[Suite, str, list]:
+    """The suite ``args.suite``, and the task and saved policies of the results ``args.results`` (one task; else exit
+    naming the problem); torch on one thread, as the harness trains."""
+    torch.set_num_threads(1)
+    try:
+        task, loaded = saved_policies_of_one_task(args.results)
+    except ProtocolError as error:
+        raise SystemExit(f"--results: {error}")
+    return load_suite(args.suite), task, loaded
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", nargs="+", type=Path, required=True, help="committed result JSONs (one task)")
@@ -78,28 +114,10 @@ def main() -> None:
     parser.add_argument("--early", type=int, default=60, help="first steps of each episode shown on their own")
     parser.add_argument("--still", type=float, default=0.1, help="expert action below which an axis is not scored")
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    suite = load_suite(args.suite)
-    try:
-        task, loaded = saved_policies_of_one_task(args.results)
-    except ProtocolError as error:
-        raise SystemExit(f"--results: {error}")
-    with tempfile.TemporaryDirectory() as cache:
-        dataset, _ = ensure_demos(demo_recipe(suite, task, with_actions=True), Path(cache))
-        demos = load_demos(dataset, with_actions=True)
+    suite, task, loaded = suite_and_saved_policies(args)
+    demos = oracle_demos(suite, task)
     states, actions = demos.states.double().numpy(), demos.actions.numpy()
-    episode_start = np.zeros(len(states), dtype=int)
-    has_next = np.ones(len(states), dtype=bool)
-    moved_once = np.zeros(len(states), dtype=bool)
-    for start, length in zip(demos.episode_starts.tolist(), demos.episode_lengths.tolist()):
-        frames = slice(start, start + length)
-        episode_start[frames] = start
-        has_next[start + length - 1] = False
-        displaced = np.linalg.norm(states[frames, OBJECT] - states[start, OBJECT], axis=1)
-        moved_once[frames] = np.maximum.accumulate(displaced > MOVED)
-    t = np.arange(len(states)) - episode_start
-    masks = {"before the object moves": ~moved_once, "after": moved_once,
-             f"first {args.early} steps": t < args.early}
+    episode_start, has_next, masks = frames_by_phase(demos, args.early)
     moving = np.abs(actions[:, :3]) > args.still
     print(f"{task}: {demos.num_episodes} demonstrations, {len(states)} frames; teacher-forced actions against the "
           f"expert's")
