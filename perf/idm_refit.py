@@ -97,13 +97,13 @@ def main() -> None:
           f"{loop.pre_steps} random steps, then every {chunk} policy steps, {args.policy_steps} in all; validation "
           f"goal seed {suite.validation_goal_seed}); labels of {demos.num_episodes} demonstrations against the "
           f"expert's actions")
-    print(f"{'data the model is fitted on':40s} {'phase':24s} {'n':>6s}  MSE x      y      z      grip    mean   share "
+    print(f"{'data the model is fitted on':56s} {'phase':24s} {'n':>6s}  MSE x      y      z      grip    mean   share "
           f"with the expert's sign (|a| > {args.still})")
 
     def report(name: str, chunks: list[tuple[np.ndarray, ...]]) -> None:
         model = fit_as_the_loop(loop, chunks, obs_dim, act_dim)
         error = labels(model, states, has_next) - actions
-        print("\n".join(phase_lines(f"{name:40s}"[:40], error, actions, moving, masks)), flush=True)
+        print("\n".join(phase_lines(f"{name:56s}", error, actions, moving, masks)), flush=True)
 
     report(f"random only ({loop.pre_steps})", [random_part])
     for record, ref in loaded:
