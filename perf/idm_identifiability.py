@@ -27,10 +27,8 @@ import torch
 
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
 from ifobench.harness.evaluate import GROUP_SIZE
-from ifobench.harness.errors import ProtocolError
-from ifobench.harness.reproduce import saved_policies_of_one_task
-from ifobench.harness.suite import load_suite
 from ifobench.inverse_dynamics import WithInverseDynamics
+from teacher_forced_actions import suite_and_saved_policies  # perf/ is on sys.path when this script runs
 
 GRIPPER = 3
 
@@ -94,12 +92,7 @@ def main() -> None:
     parser.add_argument("--jump", type=float, default=0.5, help="||a_t[:3] - a_t-1[:3]|| above which a transition "
                         "counts as jumping")
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    suite = load_suite(args.suite)
-    try:
-        task, loaded = saved_policies_of_one_task(args.results)
-    except ProtocolError as error:
-        raise SystemExit(f"--results: {error}")
+    suite, task, loaded = suite_and_saved_policies(args)
     goals = list(range(args.goals))
     groups = [goals[i : i + GROUP_SIZE] for i in range(0, len(goals), GROUP_SIZE)]
     envs = [MetaWorldTask(task, suite.validation_goal_seed) for _ in range(GROUP_SIZE)]

@@ -20,13 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from ifobench.envs import HORIZON, MetaWorldTask, scripted_expert
 from ifobench.harness.evaluate import GROUP_SIZE
-from ifobench.harness.errors import ProtocolError
-from ifobench.harness.reproduce import saved_policies_of_one_task
-from ifobench.harness.suite import load_suite
+from teacher_forced_actions import suite_and_saved_policies  # perf/ is on sys.path when this script runs
 
 HAND, GRIPPER, OBJECT, GOAL = slice(0, 3), 3, slice(4, 7), slice(36, 39)
 
@@ -116,13 +113,8 @@ def main() -> None:
     parser.add_argument("--near", type=float, default=0.05, help="hand-object distance that counts as reached (m)")
     parser.add_argument("--moved", type=float, default=0.02, help="object displacement that counts as moved (m)")
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    suite = load_suite(args.suite)
+    suite, task, loaded = suite_and_saved_policies(args)
     goals = list(range(args.goals))
-    try:
-        task, loaded = saved_policies_of_one_task(args.results)
-    except ProtocolError as error:
-        raise SystemExit(f"--results: {error}")
     goal_seed = suite.validation_goal_seed if args.on == "validation" else suite.demos.seed
     print(f"{task}, {args.on} goals 0-{args.goals - 1} (goal seed {goal_seed}); "
           f"reached = hand within {args.near} m of the object, moved = object {args.moved} m from its start")
