@@ -66,9 +66,15 @@ def lag(task: str, goal_seed: int) -> str:
     return "hand x move per step (command:cm), goal 0: " + " ".join(moves)
 
 
+def command_change(a: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """The hand command's step-to-step change ||a_t[:3] - a_t-1[:3]|| of episode-by-episode transitions, 0 at each
+    episode's first step."""
+    return np.where(first, 0.0, np.linalg.norm(a[:, :3] - np.roll(a[:, :3], 1, axis=0), axis=1))
+
+
 def line(name: str, s: np.ndarray, a: np.ndarray, s_next: np.ndarray, first: np.ndarray, inverse_dynamics,
          jump: float) -> str:
-    change = np.linalg.norm(a[:, :3] - np.roll(a[:, :3], 1, axis=0), axis=1)
+    change = command_change(a, first)
     scored = ~first
     jumping = scored & (change > jump)
     grip_still = np.abs(s_next[:, GRIPPER] - s[:, GRIPPER]) < 1e-3

@@ -22,13 +22,14 @@ label has the expert's sign, before the object first moves and after.
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from idm_identifiability import transitions  # perf/ is on sys.path when this script runs
+from idm_identifiability import command_change, transitions  # perf/ is on sys.path when this script runs
 from ifobench.envs import MetaWorldTask
 from ifobench.harness.evaluate import GROUP_SIZE
 from ifobench.inverse_dynamics import BCOLoop, InverseDynamics, WithInverseDynamics
@@ -45,24 +46,25 @@ def collect(act, reset, task: str, goal_seed: int, steps: int, noise: float, see
     while collected < steps:
         goals = list(range(goal, goal + GROUP_SIZE))
         s, a, s_next, first = transitions(act, reset, envs, goals, noise, rng)
-        change = np.linalg.norm(a[:, :3] - np.roll(a[:, :3], 1, axis=0), axis=1)
-        parts.append((s, a, s_next, np.where(first, 0.0, change)))
+        parts.append((s, a, s_next, command_change(a, first)))
         collected += len(s)
         goal += GROUP_SIZE
     s, a, s_next, change = (np.concatenate(p)[:steps] for p in zip(*parts))
     return s, a, s_next, change
 
 
-def fit_as_the_loop(loop: BCOLoop, chunks: list[tuple[np.ndarray, ...]], obs_dim: int, act_dim: int) -> InverseDynamics:
-    """A fresh inverse model (initialisation and minibatches seeded 0) fitted once on each growing prefix of
-    ``chunks``, ``loop.idm_steps`` Adam steps each, as ``BCOLoop.run`` fits it after each collection."""
-    torch.manual_seed(0)
-    model = InverseDynamics(obs_dim, act_dim, tuple(loop.idm_hidden))
-    generator = torch.Generator().manual_seed(0)
-    for k in range(1, len(chunks) + 1):
+Fit = tuple[InverseDynamics, torch.Generator]
+
+
+def fit_on_prefixes(loop: BCOLoop, start: Fit, chunks: list[tuple[np.ndarray, ...]], first: int) -> Fit:
+    """A copy of ``start`` (model and minibatch generator) fitted once on each growing prefix ``chunks[:k]`` for k
+    from ``first`` to ``len(chunks)``, ``loop.idm_steps`` Adam steps each, as ``BCOLoop.run`` fits after each
+    collection."""
+    model, generator = copy.deepcopy(start[0]), torch.Generator().set_state(start[1].get_state())
+    for k in range(first, len(chunks) + 1):
         s, a, s_next = (torch.as_tensor(np.concatenate(part), dtype=torch.float32) for part in zip(*chunks[:k]))
         model.fit(s, a, s_next, loop.idm_steps, loop.idm_batch_size, loop.idm_learning_rate, generator)
-    return model
+    return model, generator
 
 
 def main() -> None:
@@ -77,11 +79,10 @@ def main() -> None:
     args = parser.parse_args()
     suite, task, loaded = suite_and_saved_policies(args)
     names = {f.name for f in dataclasses.fields(BCOLoop)}
-    settings = {tuple(sorted((k, str(v)) for k, v in r["submission"]["hyperparameters"].items() if k in names))
-                for r, _ in loaded}
-    if len(settings) != 1:
+    loops = [BCOLoop(**{k: v for k, v in r["submission"]["hyperparameters"].items() if k in names}) for r, _ in loaded]
+    if any(other != loops[0] for other in loops):
         raise SystemExit("--results: the results' BCO loops have different settings")
-    loop = BCOLoop(**{k: v for k, v in loaded[0][0]["submission"]["hyperparameters"].items() if k in names})
+    loop = loops[0]
     demos = oracle_demos(suite, task)
     states, actions = demos.states.double().numpy(), demos.actions.numpy()
     _, has_next, masks = frames_by_phase(demos, early=0)
@@ -100,12 +101,15 @@ def main() -> None:
     print(f"{'data the model is fitted on':56s} {'phase':24s} {'n':>6s}  MSE x      y      z      grip    mean   share "
           f"with the expert's sign (|a| > {args.still})")
 
-    def report(name: str, chunks: list[tuple[np.ndarray, ...]]) -> None:
-        model = fit_as_the_loop(loop, chunks, obs_dim, act_dim)
+    torch.manual_seed(0)  # one initialisation and one minibatch stream for every row
+    fresh = InverseDynamics(obs_dim, act_dim, tuple(loop.idm_hidden)), torch.Generator().manual_seed(0)
+    random_only = fit_on_prefixes(loop, fresh, [random_part], first=1)  # the loop's first fit, shared by every row
+
+    def report(name: str, model: InverseDynamics) -> None:
         error = labels(model, states, has_next) - actions
         print("\n".join(phase_lines(f"{name:56s}", error, actions, moving, masks)), flush=True)
 
-    report(f"random only ({loop.pre_steps})", [random_part])
+    report(f"random only ({loop.pre_steps})", random_only[0])
     for record, ref in loaded:
         policy = ref.load()
         if not isinstance(policy, WithInverseDynamics):
@@ -118,8 +122,9 @@ def main() -> None:
         name = f"{record['submission']['name']} seed {record['seed']}"
         for rows, kept in (("whole", np.ones_like(smooth)), (f"{100 * (1 - smooth.mean()):.0f}% jumps dropped", smooth),
                            ("as many dropped at random", as_many)):
-            report(f"+ {name}, {rows}", [random_part] + [tuple(x[i : i + chunk][kept[i : i + chunk]] for x in part)
-                                                         for i in range(0, args.policy_steps, chunk)])
+            chunks = [random_part] + [tuple(x[i : i + chunk][kept[i : i + chunk]] for x in part)
+                                      for i in range(0, args.policy_steps, chunk)]
+            report(f"+ {name}, {rows}", fit_on_prefixes(loop, random_only, chunks, first=2)[0])
 
 
 if __name__ == "__main__":
